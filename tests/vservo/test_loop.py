@@ -1,0 +1,130 @@
+"""Timing semantics of the runner (DESIGN.md §1) with an analytic point mass and a ground-truth camera."""
+
+import numpy as np
+import pytest
+
+from robots.point_mass import PointMassParams, PointMassPlant
+from vsbase.errors import ParameterError, TrackingLost
+from vservo.loop import LoopOptions, run_loop
+
+from tests.vservo.stubs import GroundTruthSensor, ImagePD, ScriptedController
+
+H = 1e-4  # physics period [s]
+
+
+def _plant(**kw):
+    return PointMassPlant(PointMassParams(physics_dt_s=H, **kw), record=True)
+
+
+def test_frames_arrive_latency_after_capture():
+    sensor = GroundTruthSensor(fps=500.0, latency_s=3e-3)
+    ctrl = ScriptedController(lambda t: [0.0, 0.0])
+    res = run_loop(_plant(), ctrl, sensor, LoopOptions(duration_s=0.02), np.random.default_rng(0))
+    assert res.error is None
+    arrivals = np.array([t for t, _ in ctrl.measured])
+    captures = np.array([m.t_capture_s for _, m in ctrl.measured])
+    # captures every 2 ms from t = 0; each arrives exactly 3 ms later (to round-off of k*h)
+    np.testing.assert_allclose(captures, np.arange(len(captures)) * 2e-3, atol=1e-12)
+    np.testing.assert_allclose(arrivals - captures, 3e-3, atol=1e-12)
+    assert arrivals[-1] <= 0.02 + 1e-12 and res.frames == 11  # 0, 2, ..., 20 ms
+    # the log holds the last arrived frame: at t = 4 ms only the frame of t = 0 has arrived
+    t = res.log["t_s"]
+    frame_t = res.log["frame_t_s"]
+    assert np.isnan(frame_t[t < 3e-3 - 1e-12]).all()
+    np.testing.assert_allclose(frame_t[np.isclose(t, 4e-3)], 0.0)
+    np.testing.assert_allclose(frame_t[np.isclose(t, 5e-3)], 2e-3)
+
+
+def test_torque_held_between_control_ticks():
+    plant = _plant()
+    ctrl = ScriptedController(lambda t: [np.sin(1e3 * t), 0.1], control_dt_s=2e-3)
+    sensor = GroundTruthSensor(fps=1000.0, latency_s=0.7e-3)  # arrivals fall between control ticks
+    res = run_loop(plant, ctrl, sensor, LoopOptions(duration_s=0.01, control_dt_s=2e-3),
+                   np.random.default_rng(0))
+    assert res.error is None
+    # every chunk the plant integrated used the torque of the latest control tick at or before it
+    for t0, n, f in plant.applied:
+        k = int(np.floor(t0 / 2e-3 + 1e-9))
+        np.testing.assert_allclose(f, [np.sin(1e3 * k * 2e-3), 0.1], atol=1e-15)
+    # total integrated time = duration, split at control ticks, captures and arrivals
+    assert sum(n for _, n, _ in plant.applied) == 100
+    assert len(plant.applied) > 5  # more chunks than control ticks (captures + arrivals split them)
+
+
+def test_encoders_quantised():
+    plant = _plant(encoder_resolution_m=1e-3)
+    ctrl = ScriptedController(lambda t: [0.3, -0.2])
+    res = run_loop(plant, ctrl, None, LoopOptions(duration_s=0.1), np.random.default_rng(0))
+    q = np.array([s[1] for s in ctrl.steps])
+    np.testing.assert_allclose(q / 1e-3, np.round(q / 1e-3), atol=1e-9)  # whole counts
+    # the log keeps the true positions, which are not quantised, and are within half a count
+    true = np.stack([res.log["q1"], res.log["q2"]], axis=1)
+    assert np.max(np.abs(true - q)) <= 0.5e-3 + 1e-12
+    assert np.any(np.abs(true - q) > 1e-6)
+
+
+def test_saturation_counted_and_clipped():
+    ctrl = ScriptedController(lambda t: [2.0 if t < 0.05 - 1e-12 else 0.5, 0.0])
+    res = run_loop(_plant(force_max_N=1.0), ctrl, None, LoopOptions(duration_s=0.1),
+                   np.random.default_rng(0))
+    assert res.saturated_ticks == 50  # ticks at 0..49 ms
+    assert res.log["tau1"].max() == 1.0
+    kinds = [e["kind"] for e in res.events]
+    assert kinds == ["saturation_start", "saturation_end"]
+
+
+@pytest.mark.parametrize("field,kw", [
+    ("control_dt_s", dict(opts=dict(control_dt_s=1.05e-3))),
+    ("frame period", dict(fps=300.0)),
+    ("latency_s", dict(latency_s=0.25e-4)),
+    ("exposure_s", dict(exposure_s=1.5e-4 + 1e-5)),
+])
+def test_rate_not_multiple_of_physics_dt_is_refused(field, kw):
+    opts = dict(duration_s=0.01, **kw.pop("opts", {}))
+    sensor = GroundTruthSensor(**kw)
+    ctrl = ScriptedController(lambda t: [0, 0], control_dt_s=opts.get("control_dt_s", 1e-3))
+    with pytest.raises(ParameterError, match=field):
+        run_loop(_plant(), ctrl, sensor, LoopOptions(**opts), np.random.default_rng(0))
+
+
+def test_exposure_samples_span_the_exposure():
+    sensor = GroundTruthSensor(fps=500.0, exposure_s=1e-3, blur_samples=3)
+    ctrl = ScriptedController(lambda t: [0.0, 0.0])
+    plant = _plant()
+    run_loop(plant, ctrl, sensor, LoopOptions(duration_s=0.01), np.random.default_rng(0),
+             q0=[0.0, 0.0], qd0=[0.1, 0.0])
+    # constant velocity 0.1 m/s: samples at t_cap - 1 ms, - 0.5 ms, t_cap (clamped at 0)
+    t_cap, samples = sensor.captures[2]
+    np.testing.assert_allclose(samples[:, 0], 0.1 * (t_cap - np.array([1e-3, 0.5e-3, 0.0])), atol=1e-12)
+    assert len(sensor.captures[0][1]) == 1  # first frame: all samples clamp to t = 0
+
+
+def test_same_seed_same_log_and_other_seed_differs():
+    def once(seed):
+        sensor = GroundTruthSensor(fps=250.0, latency_s=4e-3, noise_px=0.5)
+        res = run_loop(_plant(damping_N_s_per_m=0.1), ImagePD([80.0, 50.0]), sensor,
+                       LoopOptions(duration_s=0.3), np.random.default_rng(seed))
+        assert res.error is None
+        return res.log.data
+
+    a, b, c = once(7), once(7), once(8)
+    assert np.array_equal(a, b, equal_nan=True)
+    assert not np.array_equal(a, c, equal_nan=True)
+
+
+def test_fault_midway_keeps_partial_log():
+    ctrl = ScriptedController(lambda t: [0.1, 0.0], fail_at_s=0.05, error=TrackingLost("marker gone"))
+    res = run_loop(_plant(), ctrl, GroundTruthSensor(), LoopOptions(duration_s=0.2),
+                   np.random.default_rng(0))
+    assert isinstance(res.error, TrackingLost)
+    assert res.log.n_rows == 50  # ticks 0 .. 49 ms
+    assert res.log["t_s"][-1] == pytest.approx(0.049)
+    assert res.events[-1]["kind"] == "error" and "marker gone" in res.events[-1]["detail"]
+
+
+def test_point_mass_matches_closed_form():
+    # constant force 0.2 N on 0.2 kg from rest for 0.1 s: x = a t²/2 with a = 1 m/s²
+    ctrl = ScriptedController(lambda t: [0.2, 0.0])
+    res = run_loop(_plant(), ctrl, None, LoopOptions(duration_s=0.1), np.random.default_rng(0))
+    t = res.log["t_s"]
+    np.testing.assert_allclose(res.log["x_m"], 0.5 * t ** 2, rtol=1e-12, atol=1e-15)

@@ -1,0 +1,151 @@
+"""The run directory and the CLI, with a stand-in experiment (point mass, ground-truth camera)."""
+
+import csv
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from robots.point_mass import PointMassParams, PointMassPlant
+from vsbase.errors import ParameterError, TrackingLost
+from vsbase.params import check_positive
+from vservo import cli, experiment
+from vservo.experiment import Experiment, Setup
+from vservo.loop import LoopOptions
+
+from tests.vservo.stubs import GroundTruthSensor, ImagePD, ScriptedController
+
+
+@dataclasses.dataclass(frozen=True)
+class PDGains:
+    kp: float = 2e-3
+    kd: float = 5e-2
+
+    def __post_init__(self):
+        check_positive("kp", self.kp)
+        check_positive("kd", self.kd)
+
+
+@dataclasses.dataclass(frozen=True)
+class StubConfig:
+    duration_s: float = 0.2
+    seed: int = 1
+    fail_at_s: float = -1.0
+    certified: bool = True
+    controller: PDGains = PDGains()
+
+
+class _Cert:
+    def __init__(self, ok):
+        self.certified = ok
+
+    def to_dict(self):
+        return {"certified": self.certified, "conditions": {"stub": {"value": 1.0, "threshold": 0.0,
+                                                                     "pass": self.certified}}}
+
+    def __str__(self):
+        return f"stub certificate: certified={self.certified}"
+
+
+class StubExperiment(Experiment):
+    name = "stub-point-mass"
+    description = "a point mass under image-space PD (test stand-in)"
+    config_cls = StubConfig
+
+    def build(self, cfg):
+        if cfg.fail_at_s > 0:
+            ctrl = ScriptedController(lambda t: [0.1, 0.0], fail_at_s=cfg.fail_at_s,
+                                      error=TrackingLost("marker lost for 0.1 s"))
+        else:
+            ctrl = ImagePD([80.0, 50.0], kp=cfg.controller.kp, kd=cfg.controller.kd)
+        return Setup(plant=PointMassPlant(PointMassParams()), controller=ctrl,
+                     sensor=GroundTruthSensor(fps=250.0, latency_s=4e-3),
+                     options=LoopOptions(duration_s=cfg.duration_s, progress=False), seed=cfg.seed,
+                     robot="point_mass", controller_name="image_pd", certificate=_Cert(cfg.certified),
+                     extra={"headline": ["final_error_px"]})
+
+    def metrics(self, cfg, setup, result):
+        e = np.hypot(result.log["u_px"][-1] - 80.0, result.log["v_px"][-1] - 50.0)
+        return {"final_error_px": float(e)}
+
+
+@pytest.fixture(autouse=True)
+def stub():
+    experiment.register(StubExperiment())
+    yield
+
+
+def test_run_writes_directory(tmp_path, capsys):
+    out = tmp_path / "r"
+    rc = cli.main(["run", "stub-point-mass", "--out", str(out), "--set", "controller.kp=3e-3"])
+    assert rc == 0
+    assert {p.name for p in out.iterdir()} >= {"config.toml", "summary.json", "log.csv", "events.csv"}
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok" and s["experiment"] == "stub-point-mass" and s["certified"] is True
+    assert s["control_ticks"] == 201 and s["frames"] == 51
+    assert "kp = 0.003" in (out / "config.toml").read_text()
+    assert "results in" in capsys.readouterr().out
+    with (out / "log.csv").open() as fh:
+        header = next(csv.reader(fh))
+    assert header[:9] == ["t_s", "q1", "q2", "qd1", "qd2", "tau1", "tau2", "saturated", "x_m"]
+
+
+def test_invalid_set_exits_2_with_message(tmp_path, capsys):
+    rc = cli.main(["run", "stub-point-mass", "--out", str(tmp_path / "x"), "--set", "controller.kp=-1"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "controller.kp = -1.0 is not allowed" in err and "Traceback" not in err
+    assert not (tmp_path / "x").exists()  # nothing written for a refused input
+    assert cli.main(["run", "stub-point-mass", "--set", "controller.kq=1"]) == 2
+    assert "did you mean 'controller.kp'" in capsys.readouterr().err
+    assert cli.main(["run", "no-such-experiment"]) == 2
+    assert cli.main(["run", "stub-point-mass", "--config", str(tmp_path / "missing.toml")]) == 2
+    assert "missing.toml" in capsys.readouterr().err
+
+
+def test_config_file(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text("duration_s = 0.05\n[controller]\nkd = 0.1\n")
+    out = tmp_path / "r"
+    assert cli.main(["run", "stub-point-mass", "--config", str(f), "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["control_ticks"] == 51
+
+
+def test_refused_exits_3_unless_uncertified(tmp_path):
+    out = tmp_path / "r"
+    assert cli.main(["run", "stub-point-mass", "--out", str(out), "--set", "certified=false"]) == 3
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "refused" and not (out / "log.csv").exists()
+    assert cli.main(["check", "stub-point-mass", "--set", "certified=false"]) == 3
+    assert cli.main(["check", "stub-point-mass"]) == 0
+    assert cli.main(["run", "stub-point-mass", "--out", str(out), "--set", "certified=false",
+                     "--uncertified"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["uncertified_run"] is True and s["status"] == "ok"
+
+
+def test_fault_exits_4_and_keeps_partial_log(tmp_path):
+    out = tmp_path / "r"
+    assert cli.main(["run", "stub-point-mass", "--out", str(out), "--set", "fail_at_s=0.05"]) == 4
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "fault" and "TrackingLost" in s["error"]
+    with (out / "log.csv").open() as fh:
+        rows = list(csv.reader(fh))
+    assert len(rows) == 1 + 50  # header + ticks 0..49 ms
+    assert "error" in (out / "events.csv").read_text()
+
+
+def test_help_lists_subcommands(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--help"])
+    assert e.value.code == 0
+    text = capsys.readouterr().out
+    for sub in ("list", "run", "check", "replay", "bench"):
+        assert sub in text
+
+
+def test_list_includes_registered(capsys):
+    assert cli.main(["list"]) == 0
+    assert "stub-point-mass" in capsys.readouterr().out

@@ -1,0 +1,340 @@
+"""Frozen, validated parameter dataclasses and their TOML / ``--set`` plumbing.
+
+Parameters in the lab are ``@dataclass(frozen=True)`` classes whose
+``__post_init__`` calls the ``check_*`` helpers below, so that a bad value is
+refused where it is defined, with a message that names the field, the value and
+what is allowed.  Nested dataclasses form an experiment's configuration;
+:func:`from_mapping` builds one from a TOML table (unknown keys rejected, with
+the closest valid key suggested), :func:`override` applies a dotted
+``key=value`` from the command line, and :func:`to_mapping` /
+:func:`dump_toml` write the fully resolved configuration back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import numbers
+import tomllib
+import types
+import typing
+from pathlib import Path
+from typing import Any, Mapping
+
+from vsbase.errors import ParameterError
+
+# ----------------------------------------------------------------------------- checks
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def check_finite(name: str, value: Any) -> float:
+    """Return ``value`` as float, or raise ParameterError if it is not a finite real."""
+    if not _is_real(value) or not math.isfinite(float(value)):
+        raise ParameterError(f"{name} = {value!r} is not allowed: expected a finite number")
+    return float(value)
+
+
+def check_positive(name: str, value: Any) -> float:
+    """Finite and strictly positive."""
+    v = check_finite(name, value)
+    if v <= 0.0:
+        raise ParameterError(f"{name} = {value!r} is not allowed: expected a finite number > 0")
+    return v
+
+
+def check_nonnegative(name: str, value: Any) -> float:
+    """Finite and >= 0."""
+    v = check_finite(name, value)
+    if v < 0.0:
+        raise ParameterError(f"{name} = {value!r} is not allowed: expected a finite number >= 0")
+    return v
+
+
+def check_range(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False,
+                hi_open: bool = False) -> float:
+    """Finite and within ``[lo, hi]`` (ends open when asked)."""
+    v = check_finite(name, value)
+    bad_lo = v <= lo if lo_open else v < lo
+    bad_hi = v >= hi if hi_open else v > hi
+    if bad_lo or bad_hi:
+        interval = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+        raise ParameterError(f"{name} = {value!r} is not allowed: expected a number in {interval}")
+    return v
+
+
+def check_int(name: str, value: Any, lo: int | None = None, hi: int | None = None) -> int:
+    """An integer (not a bool) within the optional bounds."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ParameterError(f"{name} = {value!r} is not allowed: expected an integer")
+    v = int(value)
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        lo_s = "-inf" if lo is None else str(lo)
+        hi_s = "inf" if hi is None else str(hi)
+        raise ParameterError(f"{name} = {value!r} is not allowed: expected an integer in [{lo_s}, {hi_s}]")
+    return v
+
+
+def check_choice(name: str, value: Any, choices: typing.Iterable[Any]) -> Any:
+    """One of ``choices``."""
+    choices = tuple(choices)
+    if value not in choices:
+        raise ParameterError(
+            f"{name} = {value!r} is not allowed: expected one of {', '.join(map(repr, choices))}")
+    return value
+
+
+def check_multiple(name: str, period: float, base: float, base_name: str = "physics_dt_s",
+                   rel_tol: float = 1e-9) -> int:
+    """Return ``period / base`` as an integer, or refuse a period that is not a multiple of ``base``."""
+    n = period / base
+    k = round(n)
+    if k < 1 or abs(n - k) > rel_tol * max(1.0, n):
+        raise ParameterError(
+            f"{name} = {period!r} s is not allowed: it must be a positive integer multiple of "
+            f"{base_name} = {base!r} s (it is {n:.6g} times it)")
+    return int(k)
+
+
+# ----------------------------------------------------------------------------- mapping
+
+
+def _field_types(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _is_dataclass_type(tp: Any) -> bool:
+    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
+
+
+def _unknown_key(key: str, valid: typing.Iterable[str]) -> ParameterError:
+    valid = sorted(valid)
+    close = difflib.get_close_matches(key, valid, n=1, cutoff=0.5)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return ParameterError(f"unknown key {key!r}{hint} (valid keys: {', '.join(valid)})")
+
+
+def _coerce(name: str, value: Any, tp: Any) -> Any:
+    """Convert a TOML value (or a string from ``--set``) to the annotated type ``tp``."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None or (isinstance(value, str) and value.lower() in ("none", "null", "")):
+            if type(None) in args:
+                return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _coerce(name, value, arg)
+            except ParameterError as exc:
+                errors.append(str(exc))
+        raise ParameterError(errors[0] if errors else f"{name} = {value!r} is not allowed")
+    if origin is typing.Literal:
+        args = typing.get_args(tp)
+        return check_choice(name, value, args)
+    if origin in (tuple, list):
+        args = typing.get_args(tp)
+        if isinstance(value, str):
+            text = value.strip().strip("[]()")
+            value = [v.strip() for v in text.split(",") if v.strip()] if text else []
+        if not isinstance(value, (list, tuple)):
+            raise ParameterError(f"{name} = {value!r} is not allowed: expected a list")
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(value) != len(args):
+                raise ParameterError(
+                    f"{name} = {value!r} is not allowed: expected {len(args)} values")
+            return tuple(_coerce(f"{name}[{i}]", v, a) for i, (v, a) in enumerate(zip(value, args)))
+        elem = args[0] if args else Any
+        out = [_coerce(f"{name}[{i}]", v, elem) for i, v in enumerate(value)]
+        return tuple(out) if origin is tuple else out
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("true", "1", "yes", "on"):
+            return True
+        if isinstance(value, str) and value.lower() in ("false", "0", "no", "off"):
+            return False
+        if isinstance(value, numbers.Integral) and value in (0, 1):
+            return bool(value)
+        raise ParameterError(f"{name} = {value!r} is not allowed: expected true or false")
+    if tp is int:
+        if isinstance(value, str):
+            try:
+                value = int(value.strip())
+            except ValueError:
+                raise ParameterError(f"{name} = {value!r} is not allowed: expected an integer") from None
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        return check_int(name, value)
+    if tp is float:
+        if isinstance(value, str):
+            try:
+                value = float(value.strip())
+            except ValueError:
+                raise ParameterError(f"{name} = {value!r} is not allowed: expected a number") from None
+        if isinstance(value, bool) or not _is_real(value):
+            raise ParameterError(f"{name} = {value!r} is not allowed: expected a number")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ParameterError(f"{name} = {value!r} is not allowed: expected a string")
+        return value
+    return value
+
+
+def from_mapping(cls: type, mapping: Mapping[str, Any], *, base: Any = None, prefix: str = "") -> Any:
+    """Build the dataclass ``cls`` from a (nested) mapping.
+
+    Keys absent from ``mapping`` take their value from ``base`` (an instance of
+    ``cls``) or from the field's default.  Unknown keys raise ParameterError
+    naming the dotted key and suggesting the closest valid one.
+    """
+    if not isinstance(mapping, Mapping):
+        raise ParameterError(f"{prefix.rstrip('.') or 'configuration'} = {mapping!r} is not allowed: "
+                             "expected a table")
+    hints = _field_types(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    for key in mapping:
+        if key not in fields:
+            raise _unknown_key(prefix + key, (prefix + k for k in fields))
+    kwargs: dict[str, Any] = {}
+    for name, f in fields.items():
+        tp = hints[name]
+        dotted = prefix + name
+        if name in mapping:
+            value = mapping[name]
+            if _is_dataclass_type(tp):
+                sub_base = getattr(base, name) if base is not None else None
+                kwargs[name] = from_mapping(tp, value, base=sub_base, prefix=dotted + ".")
+            else:
+                kwargs[name] = _coerce(dotted, value, tp)
+        elif base is not None:
+            kwargs[name] = getattr(base, name)
+    try:
+        return cls(**kwargs)
+    except ParameterError as exc:
+        if prefix and not str(exc).startswith(prefix):
+            raise ParameterError(f"{prefix}{exc}") from None
+        raise
+    except TypeError as exc:  # a required field is missing
+        raise ParameterError(f"{prefix.rstrip('.') or cls.__name__}: {exc}") from None
+
+
+def to_mapping(obj: Any) -> dict[str, Any]:
+    """The nested dict of a (nested) parameter dataclass, ready for TOML or JSON."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        if not f.init:
+            continue
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            out[f.name] = to_mapping(value)
+        elif isinstance(value, tuple):
+            out[f.name] = list(value)
+        else:
+            out[f.name] = value
+    return out
+
+
+def valid_keys(cls: type, prefix: str = "") -> list[str]:
+    """Every dotted leaf key of the dataclass ``cls``."""
+    hints = _field_types(cls)
+    keys: list[str] = []
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        tp = hints[f.name]
+        if _is_dataclass_type(tp):
+            keys.extend(valid_keys(tp, prefix + f.name + "."))
+        else:
+            keys.append(prefix + f.name)
+    return keys
+
+
+def parse_assignment(text: str) -> tuple[str, str]:
+    """Split ``"key=value"`` from the command line."""
+    if "=" not in text:
+        raise ParameterError(f"--set {text!r} is not allowed: expected KEY=VALUE, e.g. controller.k3=0")
+    key, value = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ParameterError(f"--set {text!r} is not allowed: the key is empty")
+    return key, value.strip()
+
+
+def override(obj: Any, assignments: Mapping[str, Any]) -> Any:
+    """Apply dotted ``{key: value}`` assignments to a nested parameter dataclass.
+
+    Values may be strings (parsed to the field's type) or already typed.  The
+    result is re-validated through each dataclass's ``__post_init__``.
+    """
+    nested: dict[str, Any] = {}
+    leaves = set(valid_keys(type(obj)))
+    for key, value in assignments.items():
+        if key not in leaves:
+            raise _unknown_key(key, leaves)
+        node = nested
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return from_mapping(type(obj), nested, base=obj)
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file, with errors naming the file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ParameterError(f"config file {str(p)!r} does not exist or is not a file")
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"config file {str(p)!r} is not valid TOML: {exc}") from None
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        v = float(value)
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(value, str):
+        escaped = value.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
+        return f'"{escaped}"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+def dump_toml(mapping: Mapping[str, Any], header: str = "") -> str:
+    """Serialise a nested dict of scalars and lists as TOML (``None`` values are left out)."""
+    lines: list[str] = [f"# {line}" for line in header.splitlines()] if header else []
+
+    def table(prefix: str, m: Mapping[str, Any]) -> None:
+        scalars = [(k, v) for k, v in m.items() if not isinstance(v, Mapping)]
+        tables = [(k, v) for k, v in m.items() if isinstance(v, Mapping)]
+        if prefix and scalars:
+            lines.append("")
+            lines.append(f"[{prefix}]")
+        for k, v in scalars:
+            if v is None:
+                lines.append(f"# {k} = (none)")
+            else:
+                lines.append(f"{k} = {_toml_value(v)}")
+        for k, v in tables:
+            table(f"{prefix}.{k}" if prefix else k, v)
+
+    table("", mapping)
+    return "\n".join(lines) + "\n"

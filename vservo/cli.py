@@ -1,0 +1,177 @@
+"""The ``vservo`` command line.
+
+Exit codes: 0 success; 2 invalid input (the message names the key or file,
+the value and what is allowed); 3 refused by the stability certificate; 4
+run-time fault (diverged, tracking lost past the policy's limit).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from vsbase.errors import ConfigurationRefused, ParameterError, VServoError
+from vservo import experiment as registry
+from vservo.session import EXIT_FAULT, EXIT_INVALID, EXIT_OK, EXIT_REFUSED, default_out_dir, execute
+
+EPILOG = """\
+examples:
+  vservo list
+  vservo run square                          # the default experiment (seed 001)
+  vservo run square --set controller.k3=0 --set camera.fps=250
+  vservo check square --set camera.latency_frames=3
+  vservo run circle --set trajectory.period_s=8 --video
+  vservo replay runs/square-*/camera.avi --out runs/replay
+exit codes: 0 ok, 2 invalid input, 3 refused by the stability certificate, 4 run-time fault
+"""
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE.toml", help="TOML file of configuration values "
+                   "(tables as in the run's config.toml)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one configuration key, dotted (controller.k3=0, camera.fps=100); "
+                        "repeatable")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="vservo", description="A camera-in-the-loop visual-servoing lab: run the seed papers' "
+        "experiments (IBVS-PID on a 3-RRR or five-bar, computed torque on the five-bar), check "
+        "stability certificates, replay recorded video.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    sub.add_parser("list", help="the experiments and what each does")
+
+    p = sub.add_parser("run", help="run an experiment and write its results directory",
+                       description="Run an experiment: writes config.toml, summary.json, log.csv, "
+                       "events.csv and figures into --out.")
+    p.add_argument("name", help="experiment name (see `vservo list`)")
+    p.add_argument("--out", metavar="DIR", help="results directory (default runs/<name>-<timestamp>/)")
+    _add_config_args(p)
+    p.add_argument("--video", action="store_true", help="also write camera.mp4 of what the controller saw")
+    p.add_argument("--uncertified", action="store_true",
+                   help="run even if the stability certificate refuses the configuration "
+                        "(the summary flags the run)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("check", help="print the stability certificate only (no simulation)")
+    p.add_argument("name", help="experiment name")
+    _add_config_args(p)
+
+    p = sub.add_parser("replay", help="recorded frames through the tracker (and the controller, open loop)",
+                       description="Track a video file or an image folder; writes features.csv "
+                       "(frame,t_s,u_px,v_px,valid) and summary.json, and the torques the controller "
+                       "would command.")
+    p.add_argument("source", help="video file (.avi, .mp4, ...) or folder of images")
+    p.add_argument("--out", metavar="DIR", help="results directory (default runs/replay-<timestamp>/)")
+    p.add_argument("--fps", type=float, help="frame rate [1/s] when the source has none")
+    _add_config_args(p)
+
+    p = sub.add_parser("bench", help="measure speed: real-time factors and per-update costs")
+    p.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    p.add_argument("--quick", action="store_true", help="fewer repeats (rougher figures)")
+    return parser
+
+
+def _cmd_list(args) -> int:
+    exps = registry.available()
+    width = max((len(n) for n in exps), default=0)
+    for name, exp in exps.items():
+        print(f"{name:<{width}}  {exp.description}")
+    return EXIT_OK
+
+
+def _cmd_run(args) -> int:
+    exp = registry.get(args.name)
+    cfg = exp.resolve_config(args.config, args.sets)
+    out = Path(args.out) if args.out else default_out_dir(exp.name)
+    outcome = execute(exp, cfg, out, video=args.video, uncertified=args.uncertified,
+                      progress=False if args.quiet else None)
+    s = outcome.summary
+    if outcome.exit_code == EXIT_REFUSED:
+        return EXIT_REFUSED
+    print(f"results in {outcome.out_dir}")
+    for key in exp_summary_keys(s):
+        print(f"  {key:<28} {format_value(s[key])}")
+    if s.get("error"):
+        print(f"run-time fault: {s['error']}", file=sys.stderr)
+    return outcome.exit_code
+
+
+def exp_summary_keys(summary: dict) -> list[str]:
+    """The summary keys worth a line on the terminal."""
+    keys = ["status", "certified", "simulated_s", "wall_s", "realtime_factor", "frames", "invalid_frames",
+            "saturated_fraction"]
+    keys += list(summary.get("headline", []))
+    return [k for k in keys if k in summary]
+
+
+def format_value(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(format_value(x) for x in v) + "]"
+    return str(v)
+
+
+def _cmd_check(args) -> int:
+    exp = registry.get(args.name)
+    cfg = exp.resolve_config(args.config, args.sets)
+    cert = exp.certificate(cfg)
+    if cert is None:
+        print(f"{exp.name}: this experiment has no stability certificate")
+        return EXIT_OK
+    print(str(cert))
+    return EXIT_OK if cert.certified else EXIT_REFUSED
+
+
+def _cmd_replay(args) -> int:
+    exp = registry.get("replay")
+    sets = list(args.sets) + [f"source={args.source}"] + ([f"fps={args.fps}"] if args.fps else [])
+    cfg = exp.resolve_config(args.config, sets)
+    out = Path(args.out) if args.out else default_out_dir("replay")
+    summary = exp.replay(cfg, out)
+    print(f"results in {out}")
+    for key in summary.get("headline", []):
+        print(f"  {key:<28} {format_value(summary[key])}")
+    return EXIT_OK
+
+
+def _cmd_bench(args) -> int:
+    from benchmarks import suite
+    suite.main(json_path=args.json, quick=args.quick)
+    return EXIT_OK
+
+
+COMMANDS = {"list": _cmd_list, "run": _cmd_run, "check": _cmd_check, "replay": _cmd_replay,
+            "bench": _cmd_bench}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_INVALID
+    try:
+        return COMMANDS[args.command](args)
+    except ConfigurationRefused as exc:
+        print(f"vservo: refused: {exc}", file=sys.stderr)
+        return EXIT_REFUSED
+    except ParameterError as exc:
+        print(f"vservo: error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    except VServoError as exc:
+        print(f"vservo: run-time fault: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_FAULT
+    except KeyboardInterrupt:
+        print("vservo: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

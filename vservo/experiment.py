@@ -1,0 +1,131 @@
+"""What an experiment is to the lab: a configuration type, a builder and its metrics.
+
+An experiment (in the ``experiments`` package, or a user's own) subclasses
+:class:`Experiment` and is found by the CLI through the ``vservo.experiments``
+entry-point group (or :func:`register` for one defined in a script).  The
+generic work — resolving the configuration, the certificate gate, running the
+loop, writing the run directory — lives in :mod:`vservo.session`.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from vsbase.errors import ParameterError
+from vsbase.params import from_mapping, load_toml, override, parse_assignment
+from vservo.interfaces import Controller, Measurement, Plant, Sensor
+from vservo.loop import LoopOptions, RunResult
+
+
+class CertificateLike(Protocol):
+    """What the session needs of a stability certificate."""
+
+    certified: bool
+
+    def to_dict(self) -> dict: ...
+
+
+class FrameSinkFactory(Protocol):
+    """Opens a video of what the controller saw; the sink is called per frame and closed at the end."""
+
+    def __call__(self, out_dir: Path) -> "ClosableSink": ...
+
+
+class ClosableSink(Protocol):
+    def __call__(self, m: Measurement, p_WE: np.ndarray) -> None: ...
+
+    def close(self) -> list[Path]: ...
+
+
+@dataclass
+class Setup:
+    """Everything an experiment builds from its configuration for one run."""
+
+    plant: Plant
+    controller: Controller
+    sensor: Sensor | None
+    options: LoopOptions
+    seed: int
+    robot: str
+    controller_name: str
+    q0: np.ndarray | None = None
+    qd0: np.ndarray | None = None
+    certificate: CertificateLike | None = None
+    notes: list[str] = field(default_factory=list)
+    extra: dict[str, Any] = field(default_factory=dict)
+    video: FrameSinkFactory | None = None
+
+
+class Experiment(abc.ABC):
+    """An experiment: ``build`` a :class:`Setup` from a config, then ``metrics`` and ``plots``."""
+
+    name: str = ""
+    description: str = ""
+    config_cls: type = type(None)
+
+    def default_config(self) -> Any:
+        return self.config_cls()
+
+    def resolve_config(self, config_file: str | Path | None = None,
+                       assignments: list[str] | tuple[str, ...] = ()) -> Any:
+        """Defaults, then the TOML file, then ``--set key=value`` items (validated at each step)."""
+        cfg = self.default_config()
+        if config_file is not None:
+            cfg = from_mapping(self.config_cls, load_toml(config_file), base=cfg)
+        sets = dict(parse_assignment(a) for a in assignments)
+        return override(cfg, sets) if sets else cfg
+
+    @abc.abstractmethod
+    def build(self, cfg: Any) -> Setup:
+        """Plant, controller, camera, options and certificate for ``cfg``."""
+
+    def certificate(self, cfg: Any) -> CertificateLike | None:
+        """The stability certificate only (``vservo check``); default: build and take it."""
+        return self.build(cfg).certificate
+
+    def metrics(self, cfg: Any, setup: Setup, result: RunResult) -> dict[str, Any]:
+        return {}
+
+    def plots(self, cfg: Any, setup: Setup, result: RunResult, out_dir: Path) -> list[Path]:
+        return []
+
+
+_REGISTRY: dict[str, Experiment] = {}
+
+
+def register(experiment: Experiment) -> Experiment:
+    """Make an experiment known to :func:`get` and the CLI (overrides one of the same name)."""
+    _REGISTRY[experiment.name] = experiment
+    return experiment
+
+
+def _load_entry_points() -> None:
+    for ep in entry_points(group="vservo.experiments"):
+        if ep.name not in _REGISTRY:
+            obj = ep.load()
+            _REGISTRY[ep.name] = obj() if isinstance(obj, type) else obj
+
+
+def available() -> dict[str, Experiment]:
+    """Every known experiment by name (entry points and :func:`register`)."""
+    _load_entry_points()
+    return dict(sorted(_REGISTRY.items()))
+
+
+def get(name: str) -> Experiment:
+    """The experiment called ``name``, or ParameterError listing the known ones."""
+    exps = available()
+    if name not in exps:
+        import difflib
+        close = difflib.get_close_matches(name, list(exps), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ParameterError(f"experiment {name!r} is unknown{hint} (known: {', '.join(exps) or 'none'})")
+    return exps[name]
+
+

@@ -1,0 +1,145 @@
+"""One run of an experiment, end to end: certificate gate, loop, and the run directory.
+
+The run directory holds ``config.toml`` (fully resolved), ``summary.json``
+(status, metrics, the certificate), ``log.csv`` (one row per control tick),
+``events.csv``, the figures and, with ``--video``, ``camera.mp4``.  Whatever
+happens midway, the log up to the failure and a summary recording the error
+are written.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from vsbase.errors import VServoError
+from vsbase.params import dump_toml, to_mapping
+from vservo.experiment import Experiment, Setup
+from vservo.loop import RunResult, run_loop
+
+EXIT_OK, EXIT_INVALID, EXIT_REFUSED, EXIT_FAULT = 0, 2, 3, 4
+
+
+@dataclass
+class Outcome:
+    """The result of :func:`execute`: exit code, summary and where the files are."""
+
+    exit_code: int
+    summary: dict[str, Any]
+    out_dir: Path
+    result: RunResult | None = None
+
+
+def default_out_dir(name: str, root: str | Path = "runs") -> Path:
+    """``runs/<name>-<YYYYmmdd-HHMMSS>/`` (a numeric suffix if it exists)."""
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = Path(root) / f"{name}-{stamp}"
+    k = 1
+    while out.exists():
+        out = Path(root) / f"{name}-{stamp}-{k}"
+        k += 1
+    return out
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.bool_,)):
+        return bool(value)
+    return value
+
+
+def write_json(path: Path, data: dict) -> None:
+    path.write_text(json.dumps(_jsonable(data), indent=2) + "\n")
+
+
+def write_events(path: Path, events: list[dict]) -> None:
+    with path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["t_s", "kind", "detail"])
+        for e in events:
+            writer.writerow([format(e["t_s"], ".6f"), e["kind"], e.get("detail", "")])
+
+
+def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = False,
+            uncertified: bool = False, progress: bool | None = None,
+            echo: Callable[[str], None] = print) -> Outcome:
+    """Run ``exp`` with ``cfg`` into ``out_dir`` and return the :class:`Outcome`.
+
+    Exit codes: 0 success, 3 refused by the certificate (unless ``uncertified``),
+    4 run-time fault.  Invalid configuration raises ParameterError before any
+    file is written.  Unexpected exceptions are re-raised after the partial
+    log and the summary are written.
+    """
+    setup: Setup = exp.build(cfg)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.toml").write_text(dump_toml(
+        to_mapping(cfg), header=f"vservo run {exp.name}: fully resolved configuration"))
+    cert = setup.certificate
+    summary: dict[str, Any] = {
+        "experiment": exp.name, "robot": setup.robot, "controller": setup.controller_name,
+        "seed": setup.seed, "duration_s": setup.options.duration_s,
+        "certified": None if cert is None else bool(cert.certified),
+        "uncertified_run": bool(cert is not None and not cert.certified and uncertified),
+        "certificate": None if cert is None else cert.to_dict(),
+        "notes": list(setup.notes), **setup.extra,
+    }
+    for note in setup.notes:
+        echo(f"note: {note}")
+    if cert is not None and not cert.certified and not uncertified:
+        summary.update(status="refused", error="the stability certificate refuses this configuration")
+        write_json(out / "summary.json", summary)
+        echo(str(cert))
+        echo(f"refused: not certified (run with --uncertified to run anyway); summary in {out}")
+        return Outcome(EXIT_REFUSED, summary, out)
+
+    sink = setup.video(out) if (video and setup.video is not None) else None
+    rng = np.random.default_rng(setup.seed)
+    result = run_loop(setup.plant, setup.controller, setup.sensor, setup.options, rng,
+                      q0=setup.q0, qd0=setup.qd0, frame_sink=sink, label=exp.name)
+    err = result.error
+    summary.update(
+        status="ok" if err is None else "fault",
+        error=None if err is None else f"{type(err).__name__}: {err}",
+        simulated_s=result.sim_s, wall_s=result.wall_s,
+        realtime_factor=result.sim_s / result.wall_s if result.wall_s > 0 else None,
+        control_ticks=result.control_ticks, frames=result.frames,
+        invalid_frames=result.invalid_frames,
+        saturated_fraction=result.saturated_ticks / max(result.control_ticks, 1),
+        events=result.events)
+    t_post = time.perf_counter()
+    try:
+        result.log.to_csv(out / "log.csv")
+        write_events(out / "events.csv", result.events)
+        files = [] if sink is None else sink.close()
+        if result.log.n_rows > 1:
+            summary.update(exp.metrics(cfg, setup, result))
+            files += exp.plots(cfg, setup, result, out)
+        summary["files"] = sorted(str(Path(f).name) for f in files)
+    except Exception as exc:  # noqa: BLE001 - the summary records it, then it propagates
+        summary.update(status="fault", error=f"{type(exc).__name__} while writing results: {exc}")
+        write_json(out / "summary.json", summary)
+        raise
+    summary["post_s"] = time.perf_counter() - t_post
+    write_json(out / "summary.json", summary)
+    if err is not None and not isinstance(err, VServoError):
+        raise err
+    return Outcome(EXIT_OK if err is None else EXIT_FAULT, summary, out, result)
