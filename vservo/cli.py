@@ -24,6 +24,7 @@ examples:
   vservo check square --set camera.latency_frames=3
   vservo run circle --set trajectory.period_s=8 --video
   vservo replay runs/square-*/camera.avi --out runs/replay
+  vservo sweep square --grid controller.k3=0,5.73e-8 --grid camera.fps=250,500
 exit codes: 0 ok, 2 invalid input, 3 refused by the stability certificate, 4 run-time fault
 """
 
@@ -70,6 +71,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="results directory (default runs/replay-<timestamp>/)")
     p.add_argument("--fps", type=float, help="frame rate [1/s] when the source has none")
     _add_config_args(p)
+
+    p = sub.add_parser("sweep", help="run a grid of configurations in parallel, one directory per point",
+                       description="Run the Cartesian product of --grid values; writes one run directory "
+                       "per point and sweep.csv (grid values, status, metrics) into --out.")
+    p.add_argument("name", help="experiment name")
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="values of one configuration key; repeat for more axes")
+    _add_config_args(p)
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: all cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a Dask distributed cluster at ADDRESS instead (pip install 'vservo[dask]')")
+    p.add_argument("--out", metavar="DIR", help="sweep directory (default runs/sweep-<name>-<timestamp>/)")
+    p.add_argument("--uncertified", action="store_true", help="run points the certificate refuses")
 
     p = sub.add_parser("bench", help="measure speed: real-time factors and per-update costs")
     p.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
@@ -141,6 +155,21 @@ def _cmd_replay(args) -> int:
     return EXIT_OK
 
 
+def _cmd_sweep(args) -> int:
+    from vservo.sweep import sweep
+
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError(f"--workers = {args.workers} is not allowed: expected an integer >= 1")
+    out = Path(args.out) if args.out else default_out_dir(f"sweep-{args.name}")
+    rows = sweep(args.name, args.grid, out, sets=args.sets, config_file=args.config,
+                 workers=args.workers, scheduler=args.scheduler, uncertified=args.uncertified)
+    failed = [r for r in rows if r.get("exit_code") not in (0, 3)]
+    print(f"{len(rows)} points, {len(failed)} failed; table in {out / 'sweep.csv'}")
+    for r in failed:
+        print(f"  point {r['point']} ({r['dir']}): {r.get('error')}")
+    return EXIT_OK
+
+
 def _cmd_bench(args) -> int:
     from benchmarks import suite
     suite.main(json_path=args.json, quick=args.quick)
@@ -148,7 +177,7 @@ def _cmd_bench(args) -> int:
 
 
 COMMANDS = {"list": _cmd_list, "run": _cmd_run, "check": _cmd_check, "replay": _cmd_replay,
-            "bench": _cmd_bench}
+            "sweep": _cmd_sweep, "bench": _cmd_bench}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

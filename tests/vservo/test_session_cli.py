@@ -149,3 +149,39 @@ def test_help_lists_subcommands(capsys):
 def test_list_includes_registered(capsys):
     assert cli.main(["list"]) == 0
     assert "stub-point-mass" in capsys.readouterr().out
+
+
+def test_sweep_bookkeeping(tmp_path):
+    from vservo.sweep import expand, parse_grid, sweep
+
+    grid = parse_grid(["controller.kp=1e-3,2e-3", "duration_s=0.05,0.1,0.15"])
+    assert len(expand(grid, tmp_path)) == 6
+    with pytest.raises(ParameterError, match="controller.kp = -1.0"):
+        sweep("stub-point-mass", ["controller.kp=1e-3,-1"], tmp_path / "bad")
+    assert not (tmp_path / "bad").exists()
+    out = tmp_path / "sw"
+    rows = sweep("stub-point-mass", ["controller.kp=2e-3,3e-3", "fail_at_s=-1,0.03"], out, workers=2)
+    assert [r["point"] for r in rows] == [0, 1, 2, 3]
+    failed = [r for r in rows if r["exit_code"] == 4]
+    assert len(failed) == 2 and all("TrackingLost" in r["error"] for r in failed)
+    with (out / "sweep.csv").open() as fh:
+        table = list(csv.DictReader(fh))
+    assert len(table) == 4 and table[0]["controller.kp"] == "2e-3" and table[0]["status"] == "ok"
+    # a sweep point's log equals the same run made alone
+    alone = tmp_path / "alone"
+    assert cli.main(["run", "stub-point-mass", "--out", str(alone), "--set", "controller.kp=3e-3",
+                     "--set", "fail_at_s=-1"]) == 0
+    point_dir = out / table[2]["dir"]
+    assert (point_dir / "log.csv").read_text() == (alone / "log.csv").read_text()
+
+
+def test_sweep_on_dask_local_cluster(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from vservo.sweep import sweep
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        rows = sweep("stub-point-mass", ["controller.kp=2e-3,3e-3"], tmp_path / "d",
+                     scheduler=cluster.scheduler_address)
+    assert [r["exit_code"] for r in rows] == [0, 0]
+    assert (tmp_path / "d" / "sweep.csv").exists()
