@@ -1,0 +1,296 @@
+"""What both pymunk plants share: the space settings, link bodies, the substep loop.
+
+Settings measured in DESIGN.md §3 with pymunk 7.4: ``error_bias = 0`` on every
+pivot (no Baumgarte drift correction, which otherwise bends the trajectory),
+20 solver iterations (``error_bias = 0`` needs ≥ 15) and ``physics_dt_s = 1e-4``
+(10 substeps per 1 ms control period).  ``body.torque`` and ``body.force`` are
+cleared by every ``space.step``, so the held torque is re-applied before each
+substep.  Bodies carry the dynamics (mass, moment about the CG, body origin at
+the CG); there are no shapes, so nothing collides and nothing overwrites mass.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+try:  # pymunk's cffi entry points: the public setters cost ~1 µs each, these ~0.1 µs
+    from pymunk._chipmunk_cffi import lib as _lib
+    _FAST = hasattr(_lib, "cpSpaceStep") and hasattr(_lib, "cpBodySetTorque")
+except ImportError:  # pragma: no cover - other pymunk builds
+    _lib, _FAST = None, False
+
+from vsbase.errors import ParameterError, SimulationDiverged
+from vsbase.params import check_finite, check_int, check_nonnegative, check_positive
+
+__all__ = ["PlantOptions", "PymunkPlant", "link_body", "place_link"]
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """Options of a pymunk plant (``model.plant(**options)``).
+
+    Attributes
+    ----------
+    physics_dt_s : float
+        Substep [s] (1e-4: 10 substeps per simulated ms).
+    iterations : int
+        pymunk solver iterations per substep (20).
+    error_bias : float
+        pymunk's positional error correction per pivot (0: none; see module doc).
+    disturbance_N : (float, float)
+        Constant force at the end-effector, world frame [N]; also
+        :meth:`PymunkPlant.set_disturbance`.
+    saturate : bool
+        Clip the commanded torques to ``±tau_max_Nm`` (the actuator limit).
+    """
+
+    physics_dt_s: float = 1e-4
+    iterations: int = 20
+    error_bias: float = 0.0
+    disturbance_N: tuple[float, float] = (0.0, 0.0)
+    saturate: bool = True
+
+    def __post_init__(self) -> None:
+        check_positive("physics_dt_s", self.physics_dt_s)
+        check_int("iterations", self.iterations, lo=1)
+        check_nonnegative("error_bias", self.error_bias)
+        if self.error_bias > 1.0:
+            raise ParameterError(f"error_bias = {self.error_bias!r} is not allowed: expected a number in [0, 1]")
+        d = tuple(self.disturbance_N)
+        if len(d) != 2:
+            raise ParameterError(f"disturbance_N = {self.disturbance_N!r} is not allowed: expected (Fx, Fy)")
+        object.__setattr__(self, "disturbance_N", (check_finite("disturbance_N[0]", d[0]),
+                                                   check_finite("disturbance_N[1]", d[1])))
+        if not isinstance(self.saturate, bool):
+            raise ParameterError(f"saturate = {self.saturate!r} is not allowed: expected true or false")
+
+
+def link_body(mass_kg: float, moment_kgm2: float) -> pymunk.Body:
+    """A dynamic body with its origin at the CG (no shapes)."""
+    return pymunk.Body(mass_kg, moment_kgm2)
+
+
+def place_link(body: pymunk.Body, px: float, py: float, vx: float, vy: float, theta: float, omega: float,
+               r_cg: float) -> None:
+    """Put a link whose proximal joint is at ``(px, py)`` moving at ``(vx, vy)``.
+
+    The CG is ``r_cg`` along the link axis at angle ``theta``; the angle is set
+    before the position (DESIGN.md §3) and the CG velocity is
+    ``v_joint + ω × r_cg e(θ)``.
+    """
+    c, s = math.cos(theta), math.sin(theta)
+    body.angle = theta
+    body.position = (px + r_cg * c, py + r_cg * s)
+    body.velocity = (vx - omega * r_cg * s, vy + omega * r_cg * c)
+    body.angular_velocity = omega
+
+
+def world_point(body: pymunk.Body, lx: float, ly: float) -> tuple[float, float]:
+    """World coordinates of the body-local point ``(lx, ly)``."""
+    c, s = body.rotation_vector
+    p = body.position
+    return p.x + c * lx - s * ly, p.y + s * lx + c * ly
+
+
+class PymunkPlant:
+    """Base of the pymunk plants: the substep loop, friction, disturbance, encoders.
+
+    Subclasses build ``self._space``, ``self._active`` (the actuated bodies),
+    ``self._pivots`` (``(body_a, anchor_a, body_b, anchor_b)``), the end-effector
+    ``self._ee = (body, lx, ly)`` and implement :meth:`reset`.
+    """
+
+    n_active: int = 0
+
+    def __init__(self, model, options: PlantOptions, tau_max_Nm: float, encoder_resolution_rad: float,
+                 gravity_m_s2: float):
+        self.model = model
+        self.params = model.params
+        self.options = options
+        self.physics_dt_s = options.physics_dt_s
+        n = self.n_active
+        self.tau_max_Nm = np.full(n, float(tau_max_Nm))
+        self.encoder_resolution_rad = np.full(n, float(encoder_resolution_rad))
+        self._tau_max = float(tau_max_Nm)
+        p = self.params
+        self._b, self._c, self._ws = p.viscous_Nms, p.coulomb_Nm, p.coulomb_velocity_scale_rad_s
+        self._friction = self._b > 0.0 or self._c > 0.0
+        self._gravity = float(gravity_m_s2)
+        self._n_substeps = 0
+        self.set_disturbance(options.disturbance_N)
+
+    # ------------------------------------------------------------------ construction
+    def _new_space(self) -> pymunk.Space:
+        """A fresh space (a reset rebuilds it, so no warm-started impulse survives)."""
+        self._space = pymunk.Space()
+        self._space.iterations = self.options.iterations
+        self._space.gravity = (0.0, -self._gravity)
+        self._pivots = []
+        self._active = []
+        self._ee = None
+        self._n_substeps = 0
+        return self._space
+
+    def _pivot(self, a: pymunk.Body, anchor_a, b: pymunk.Body, anchor_b) -> None:
+        j = pymunk.PivotJoint(a, b, anchor_a, anchor_b)
+        j.error_bias = self.options.error_bias
+        j.collide_bodies = False
+        self._space.add(j)
+        self._pivots.append((a, anchor_a, b, anchor_b))
+
+    def _finish_build(self, active: list, ee: tuple) -> None:
+        """Record the actuated bodies and the end-effector ``(body, lx, ly)`` of a new build."""
+        self._active = list(active)
+        self._ee = ee
+        self._cspace = self._space._space if _FAST else None
+        self._cbodies = tuple(b._body for b in self._active) if _FAST else ()
+
+    # ------------------------------------------------------------------ options
+    def set_disturbance(self, f_W) -> None:
+        """Set the constant force at the end-effector, world frame [N] (held until changed)."""
+        a = np.asarray(f_W, dtype=float).reshape(-1)
+        if a.shape != (2,) or not np.all(np.isfinite(a)):
+            raise ParameterError(f"disturbance f_W = {f_W!r} is not allowed: expected 2 finite numbers [N]")
+        self._fx, self._fy = float(a[0]), float(a[1])
+        self._disturbed = self._fx != 0.0 or self._fy != 0.0
+
+    @property
+    def disturbance_N(self) -> np.ndarray:
+        """The end-effector disturbance force [N]."""
+        return np.array([self._fx, self._fy])
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, tau_Nm, n_substeps: int = 1) -> None:
+        """Advance ``n_substeps · physics_dt_s`` with the torques ``tau_Nm`` [N·m] held.
+
+        The torque (clipped to ``±tau_max_Nm`` when ``saturate``), the smoothed
+        joint friction ``−b ω − c tanh(ω/ω_s)`` and the disturbance are re-applied
+        before every substep.
+
+        Raises
+        ------
+        SimulationDiverged
+            The state became non-finite.
+        """
+        try:
+            taus = [float(t) for t in (tau_Nm.tolist() if type(tau_Nm) is np.ndarray else tau_Nm)]
+        except (TypeError, ValueError):
+            taus = []
+        if len(taus) != self.n_active:
+            raise ParameterError(f"tau_Nm = {tau_Nm!r} is not allowed: expected {self.n_active} torques [N·m]")
+        if self.options.saturate:
+            m = self._tau_max
+            taus = [m if t > m else (-m if t < -m else t) for t in taus]
+        dt, bodies = self.physics_dt_s, self._active
+        if _FAST:
+            cspace, cstep = self._cspace, _lib.cpSpaceStep
+            space_step = lambda h: cstep(cspace, h)  # noqa: E731 - no shapes, callbacks or pending adds
+        else:
+            space_step = self._space.step
+        if not (self._friction or self._disturbed) and _FAST:
+            # plain loop on the cffi calls: no per-substep allocation
+            set_t = _lib.cpBodySetTorque
+            if self.n_active == 2:
+                b0, b1 = self._cbodies
+                t0, t1 = taus
+                for _ in range(n_substeps):
+                    set_t(b0, t0)
+                    set_t(b1, t1)
+                    cstep(cspace, dt)
+            else:
+                b0, b1, b2 = self._cbodies
+                t0, t1, t2 = taus
+                for _ in range(n_substeps):
+                    set_t(b0, t0)
+                    set_t(b1, t1)
+                    set_t(b2, t2)
+                    cstep(cspace, dt)
+        elif not (self._friction or self._disturbed):
+            for _ in range(n_substeps):
+                for body, t in zip(bodies, taus):
+                    body.torque = t
+                space_step(dt)
+        else:
+            bv, bc, ws, tanh = self._b, self._c, self._ws, math.tanh
+            pairs = list(zip(bodies, taus))
+            eb, elx, ely = self._ee
+            fx, fy, dist = self._fx, self._fy, self._disturbed
+            for _ in range(n_substeps):
+                for body, t in pairs:
+                    w = body.angular_velocity
+                    body.torque = t - bv * w - bc * tanh(w / ws)
+                if dist:
+                    c, s = eb.rotation_vector
+                    rx, ry = c * elx - s * ely, s * elx + c * ely
+                    eb.force = (fx, fy)
+                    eb.torque = rx * fy - ry * fx
+                space_step(dt)
+        self._n_substeps += n_substeps
+        if not math.isfinite(_lib.cpBodyGetAngularVelocity(self._cbodies[0]) if _FAST
+                             else bodies[0].angular_velocity):
+            raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = {self.t_s:.6g} s")
+
+    # ------------------------------------------------------------------ readout
+    @property
+    def t_s(self) -> float:
+        """Simulated time since the last reset [s]."""
+        return self._n_substeps * self.physics_dt_s
+
+    @property
+    def q(self) -> np.ndarray:
+        """True active joint angles [rad] (absolute, continuous)."""
+        return np.array([b.angle for b in self._active])
+
+    @property
+    def qd(self) -> np.ndarray:
+        """True active joint rates [rad/s]."""
+        return np.array([b.angular_velocity for b in self._active])
+
+    def read_encoders(self) -> np.ndarray:
+        """Quantised active angles: ``res · round(q / res)`` [rad] (exact when ``res = 0``)."""
+        return _quantise(self.q, self.encoder_resolution_rad)
+
+    @property
+    def p_WE(self) -> np.ndarray:
+        """True end-effector position [m], world frame."""
+        b, lx, ly = self._ee
+        return np.array(world_point(b, lx, ly))
+
+    @property
+    def v_WE(self) -> np.ndarray:
+        """True end-effector velocity [m/s], world frame."""
+        b, lx, ly = self._ee
+        c, s = b.rotation_vector
+        rx, ry = c * lx - s * ly, s * lx + c * ly
+        v, w = b.velocity, b.angular_velocity
+        return np.array([v.x - w * ry, v.y + w * rx])
+
+    def loop_gap_m(self) -> float:
+        """Largest distance between the two bodies' copies of any pivot [m]."""
+        gap = 0.0
+        for a, (ax, ay), b, (bx, by) in self._pivots:
+            pa = world_point(a, ax, ay)
+            pb = world_point(b, bx, by)
+            gap = max(gap, math.hypot(pa[0] - pb[0], pa[1] - pb[1]))
+        return gap
+
+    def energy(self) -> float:
+        """Kinetic plus gravitational energy of the bodies [J] (y from the world origin)."""
+        g = -self._space.gravity.y
+        e = 0.0
+        for b in self._space.bodies:
+            v = b.velocity
+            e += 0.5 * b.mass * (v.x * v.x + v.y * v.y) + 0.5 * b.moment * b.angular_velocity ** 2
+            e += b.mass * g * b.position.y
+        return e
+
+
+def _quantise(x: np.ndarray, res: np.ndarray) -> np.ndarray:
+    out = x.copy()
+    m = res > 0
+    out[m] = np.round(x[m] / res[m]) * res[m]
+    return out

@@ -1,0 +1,177 @@
+"""Closed forms of the 3-RRR on plain floats: per-arm IK, FK, ``S``, ``W``, ``Ẇ`` and the
+equivalent open-chain dynamics (seed 001 eqs. 1–10).
+
+Arm i (base ``B_i``, active absolute angle ``q_i``, passive relative angle ``α_i``,
+both links ``L``): ``X = B_i + L e(q_i) + L e(q_i + α_i)``.  Differentiating and
+projecting on ``e(q_i + α_i)`` and ``e(q_i)`` gives the rows of ``W = ∂q/∂X``
+
+.. math::  \\frac{∂q_i}{∂X} = \\frac{e(q_i+α_i)^T}{L \\sin α_i}, \\qquad
+           \\frac{∂α_i}{∂X} = -\\frac{(e(q_i) + e(q_i+α_i))^T}{L \\sin α_i}
+
+(the first is eq. 33's row of ``S``, sign confirmed by finite differences in the
+tests).  Each arm is a 2R open chain with (eq. 1)
+
+.. math::  \\bar M_i = \\begin{bmatrix} l + 2b\\cos α & g + b\\cos α \\\\ g + b\\cos α & g \\end{bmatrix},\\quad
+           \\bar C_i = \\begin{bmatrix} -b\\dotα\\sin α & -b(\\dot q + \\dotα)\\sin α \\\\
+                                        b\\dot q\\sin α & 0 \\end{bmatrix}
+
+(the standard Christoffel form; the seed's C̄ is garbled) and the task-space model
+is ``M = Σ W_iᵀ M̄_i W_i``, ``C = Σ W_iᵀ M̄_i Ẇ_i + W_iᵀ C̄_i W_i`` (eq. 10).
+"""
+
+from __future__ import annotations
+
+import math
+
+from vsbase.errors import SingularConfiguration, UnreachablePoint
+
+__all__ = ["constants", "arm_ik", "task_terms", "fk_point", "fk_S"]
+
+
+def constants(p) -> tuple:
+    """``(L, (B_ix, B_iy)×3, branches, (l, b, g), singular_tol, fk_tol)`` from :class:`ThreeRRRParams`."""
+    return (p.L_m, p.bases_W_m, p.branches, p.arm_constants, p.singular_tol, p.fk_consistency_tol_m)
+
+
+def arm_ik(k: tuple, i: int, x: float, y: float) -> tuple[float, float, float, float]:
+    """IK of arm i: ``(q_i, α_i, cos α_i, sin α_i)``.
+
+    ``ρ = |X − B_i|``, ``cos α = (ρ² − 2L²)/(2L²)``, ``sin α = s_i √(1 − cos²α)``,
+    ``q_i = atan2(X − B_i) − α/2`` (equal links).
+    """
+    L = k[0]
+    bx, by = k[1][i]
+    rx, ry = x - bx, y - by
+    rho2 = rx * rx + ry * ry
+    ca = (rho2 - 2.0 * L * L) / (2.0 * L * L)
+    if not (-1.0 <= ca <= 1.0):
+        raise UnreachablePoint(
+            f"point X = ({x:.6g}, {y:.6g}) m is unreachable: it is {math.sqrt(rho2):.6g} m from the base of "
+            f"arm {i + 1}, beyond its reach 2L = {2 * L:.6g} m")
+    sa = k[2][i] * math.sqrt(1.0 - ca * ca)
+    if abs(sa) < k[4]:
+        raise SingularConfiguration(
+            f"3-RRR at X = ({x:.6g}, {y:.6g}) m: arm {i + 1} is singular (sin α = {sa:.3g}, its links are aligned)")
+    a = math.atan2(sa, ca)
+    return math.atan2(ry, rx) - 0.5 * a, a, ca, sa
+
+
+def task_terms(k: tuple, x: float, y: float, vx: float, vy: float, with_c: bool = True) -> tuple:
+    """``M`` (3 entries), ``C`` (4 entries, row-major) and ``S`` (6 entries) at ``X`` moving at ``v``.
+
+    Returns
+    -------
+    tuple
+        ``(M00, M01, M11, C00, C01, C10, C11, S)`` with ``S`` a flat tuple of the
+        three rows ``(S_i0, S_i1)``; ``C = 0`` when ``with_c`` is False.
+    """
+    L = k[0]
+    l, b, g = k[3]
+    M00 = M01 = M11 = 0.0
+    C00 = C01 = C10 = C11 = 0.0
+    S = []
+    for i in range(3):
+        q, a, ca, sa = arm_ik(k, i, x, y)
+        cq, sq = math.cos(q), math.sin(q)
+        cqa, sqa = math.cos(q + a), math.sin(q + a)
+        inv = 1.0 / (L * sa)
+        wq0, wq1 = cqa * inv, sqa * inv
+        wa0, wa1 = -(cq + cqa) * inv, -(sq + sqa) * inv
+        S.append(wq0)
+        S.append(wq1)
+        m00, m01, m11 = l + 2.0 * b * ca, g + b * ca, g
+        # M̄ W  (2x2: rows q, α)
+        A00, A01 = m00 * wq0 + m01 * wa0, m00 * wq1 + m01 * wa1
+        A10, A11 = m01 * wq0 + m11 * wa0, m01 * wq1 + m11 * wa1
+        M00 += wq0 * A00 + wa0 * A10
+        M01 += wq0 * A01 + wa0 * A11
+        M11 += wq1 * A01 + wa1 * A11
+        if not with_c:
+            continue
+        qd = wq0 * vx + wq1 * vy
+        ad = wa0 * vx + wa1 * vy
+        qad = qd + ad
+        f = ca * ad * inv / sa
+        # Ẇ rows
+        dq0 = -qad * sqa * inv - cqa * f
+        dq1 = qad * cqa * inv - sqa * f
+        da0 = (qd * sq + qad * sqa) * inv + (cq + cqa) * f
+        da1 = -(qd * cq + qad * cqa) * inv + (sq + sqa) * f
+        # C̄ W
+        h = b * sa
+        c00, c01, c10 = -h * ad, -h * qad, h * qd
+        # total per arm: Wᵀ (M̄ Ẇ + C̄ W)
+        T00 = m00 * dq0 + m01 * da0 + c00 * wq0 + c01 * wa0
+        T01 = m00 * dq1 + m01 * da1 + c00 * wq1 + c01 * wa1
+        T10 = m01 * dq0 + m11 * da0 + c10 * wq0
+        T11 = m01 * dq1 + m11 * da1 + c10 * wq1
+        C00 += wq0 * T00 + wa0 * T10
+        C01 += wq0 * T01 + wa0 * T11
+        C10 += wq1 * T00 + wa1 * T10
+        C11 += wq1 * T01 + wa1 * T11
+    return M00, M01, M11, C00, C01, C10, C11, S
+
+
+def fk_point(k: tuple, q1: float, q2: float, q3: float) -> tuple[float, float]:
+    """FK from arms 1 and 2, checked against arm 3.
+
+    The elbows ``E_i = B_i + L e(q_i)`` are known; ``X`` is on the circles of
+    radius L about ``E_1`` and ``E_2``; of the two intersections the one whose
+    distance to ``E_3`` is closest to L is kept, and that residual must be below
+    ``fk_consistency_tol_m``.
+
+    Raises
+    ------
+    UnreachablePoint
+        The elbows of arms 1, 2 are more than 2L apart, or arm 3 disagrees.
+    """
+    L = k[0]
+    (b1x, b1y), (b2x, b2y), (b3x, b3y) = k[1]
+    e1x, e1y = b1x + L * math.cos(q1), b1y + L * math.sin(q1)
+    e2x, e2y = b2x + L * math.cos(q2), b2y + L * math.sin(q2)
+    e3x, e3y = b3x + L * math.cos(q3), b3y + L * math.sin(q3)
+    dx, dy = e2x - e1x, e2y - e1y
+    d2 = dx * dx + dy * dy
+    h2 = L * L - 0.25 * d2
+    if not h2 >= 0.0 or d2 == 0.0:
+        raise UnreachablePoint(
+            f"active angles q = ({q1:.6g}, {q2:.6g}, {q3:.6g}) rad cannot close: the elbows of arms 1 and 2 are "
+            f"{math.sqrt(d2):.6g} m apart (> 2L = {2 * L:.6g} m)")
+    t = math.sqrt(h2 / d2)
+    mx, my = 0.5 * (e1x + e2x), 0.5 * (e1y + e2y)
+    best = None
+    for sgn in (1.0, -1.0):
+        x, y = mx - sgn * t * dy, my + sgn * t * dx
+        res = abs(math.hypot(x - e3x, y - e3y) - L)
+        if best is None or res < best[0]:
+            best = (res, x, y)
+    if best[0] > k[5]:
+        raise UnreachablePoint(
+            f"active angles q = ({q1:.6g}, {q2:.6g}, {q3:.6g}) rad are inconsistent: arm 3's elbow is "
+            f"{best[0]:.3g} m off the distance L from the point arms 1-2 give (tolerance {k[5]:g} m)")
+    return best[1], best[2]
+
+
+def fk_S(k: tuple, q1: float, q2: float, q3: float) -> tuple[float, float, list]:
+    """``X`` by :func:`fk_point` and the flat rows of ``S(q, α)`` with each α from ``X`` and ``q_i``.
+
+    ``sin α_i = e(q_i) × (X − E_i)/L`` and ``e(q_i + α_i) = (X − E_i)/L`` (for arm 3,
+    normalised by its actual length, which FK checked to be L within tolerance).
+    """
+    x, y = fk_point(k, q1, q2, q3)
+    L, tol = k[0], k[4]
+    S = []
+    for i, q in enumerate((q1, q2, q3)):
+        bx, by = k[1][i]
+        c, s = math.cos(q), math.sin(q)
+        rx, ry = x - bx - L * c, y - by - L * s
+        n = math.sqrt(rx * rx + ry * ry)
+        ux, uy = rx / n, ry / n
+        sa = c * uy - s * ux
+        if abs(sa) < tol:
+            raise SingularConfiguration(
+                f"3-RRR at X = ({x:.6g}, {y:.6g}) m: arm {i + 1} is singular (sin α = {sa:.3g})")
+        inv = 1.0 / (L * sa)
+        S.append(ux * inv)
+        S.append(uy * inv)
+    return x, y, S
