@@ -1,0 +1,181 @@
+"""Replay: frames of a source through the tracker into a feature table and ``features.csv``.
+
+``vservo replay SOURCE --out DIR [--fps F]`` (the CLI) calls
+:func:`camera.sources.open_source`, :func:`track_source` and
+:func:`write_features_csv`.  ``features.csv`` starts with the columns
+``frame,t_s,u_px,v_px,valid`` (u right, v down, OpenCV pixel centres; valid
+0/1; u, v are ``nan`` when invalid), then ``reason`` and, when the source
+has a sidecar, ``u_true_px,v_true_px``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from camera.sources import FrameSource
+from camera.tracker import Tracker
+from vsbase.errors import ParameterError
+
+__all__ = ["FeatureTable", "track_source", "write_features_csv", "read_features_csv",
+           "FEATURE_COLUMNS"]
+
+FEATURE_COLUMNS = ("frame", "t_s", "u_px", "v_px", "valid")
+
+
+@dataclass
+class FeatureTable:
+    """Tracked features of a source, one row per frame.
+
+    Attributes
+    ----------
+    frame : int64 (n,)
+    t_s : float (n,) [s]
+    u_px, v_px : float (n,) [px], NaN when invalid
+    valid : bool (n,)
+    reason : list of str (n,)
+    u_true_px, v_true_px : float (n,) or None
+        Ground truth from the source's sidecar, when present.
+    summary : dict
+        ``frames``, ``valid``, ``invalid``, ``decode_s``, ``track_s``,
+        ``decode_fps``, ``track_fps`` (frames per second of each stage),
+        ``fps`` (the source's frame rate), ``frame_size``, ``warnings``,
+        ``reasons`` (count per invalid reason), and with truth
+        ``rms_error_px`` / ``max_error_px`` over the valid frames.
+    """
+
+    frame: np.ndarray
+    t_s: np.ndarray
+    u_px: np.ndarray
+    v_px: np.ndarray
+    valid: np.ndarray
+    reason: list[str]
+    u_true_px: np.ndarray | None = None
+    v_true_px: np.ndarray | None = None
+    summary: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.frame)
+
+    @property
+    def uv_px(self) -> np.ndarray:
+        """(n, 2) features [px]."""
+        return np.column_stack([self.u_px, self.v_px])
+
+    def errors_px(self) -> np.ndarray:
+        """(n,) distance [px] from the sidecar truth (NaN when invalid or no truth)."""
+        if self.u_true_px is None:
+            return np.full(len(self), np.nan)
+        return np.hypot(self.u_px - self.u_true_px, self.v_px - self.v_true_px)
+
+
+def track_source(source: FrameSource, tracker: Tracker | None = None, *,
+                 max_frames: int | None = None) -> FeatureTable:
+    """Run every frame of ``source`` through ``tracker`` (default ``Tracker()``).
+
+    Decoding and tracking are timed separately (``time.perf_counter``).  A
+    source error (truncated file, a frame of another size) propagates as
+    FrameSourceError.
+    """
+    tracker = tracker or Tracker()
+    tracker.reset()
+    frames, ts, us, vs, oks, reasons = [], [], [], [], [], []
+    t_decode = t_track = 0.0
+    it = iter(source)
+    clock = time.perf_counter
+    while max_frames is None or len(frames) < max_frames:
+        t0 = clock()
+        try:
+            i, t, img = next(it)
+        except StopIteration:
+            t_decode += clock() - t0
+            break
+        t1 = clock()
+        res = tracker.track(img)
+        t2 = clock()
+        t_decode += t1 - t0
+        t_track += t2 - t1
+        frames.append(i)
+        ts.append(t)
+        us.append(res.uv_px[0])
+        vs.append(res.uv_px[1])
+        oks.append(res.valid)
+        reasons.append(res.reason)
+    table = FeatureTable(frame=np.asarray(frames, dtype=np.int64), t_s=np.asarray(ts, dtype=float),
+                         u_px=np.asarray(us, dtype=float), v_px=np.asarray(vs, dtype=float),
+                         valid=np.asarray(oks, dtype=bool), reason=reasons)
+    truth = getattr(source, "truth", None)
+    n = len(frames)
+    if truth is not None and n:
+        idx = table.frame
+        table.u_true_px = np.asarray(truth["u_true_px"], float)[idx]
+        table.v_true_px = np.asarray(truth["v_true_px"], float)[idx]
+    counts: dict[str, int] = {}
+    for r in reasons:
+        if r:
+            key = r.split(" (")[0]
+            counts[key] = counts.get(key, 0) + 1
+    summary = {
+        "source": getattr(source, "path", ""),
+        "frames": n,
+        "valid": int(table.valid.sum()),
+        "invalid": int(n - table.valid.sum()),
+        "fps": float(getattr(source, "fps", math.nan)),
+        "frame_size": list(getattr(source, "frame_size", (0, 0))),
+        "decode_s": t_decode,
+        "track_s": t_track,
+        "decode_fps": n / t_decode if t_decode > 0 else math.inf,
+        "track_fps": n / t_track if t_track > 0 else math.inf,
+        "reasons": counts,
+        "warnings": list(getattr(source, "warnings", [])),
+    }
+    if table.u_true_px is not None:
+        e = table.errors_px()[table.valid]
+        e = e[np.isfinite(e)]
+        summary["rms_error_px"] = float(np.sqrt(np.mean(e ** 2))) if e.size else math.nan
+        summary["max_error_px"] = float(e.max()) if e.size else math.nan
+    table.summary = summary
+    return table
+
+
+def write_features_csv(path: str | Path, table: FeatureTable) -> Path:
+    """Write ``table`` as CSV: ``frame,t_s,u_px,v_px,valid,reason[,u_true_px,v_true_px]``."""
+    p = Path(path)
+    if not p.parent.is_dir():
+        raise ParameterError(f"path = {str(p)!r} is not allowed: the directory {str(p.parent)!r} "
+                             "does not exist")
+    truth = table.u_true_px is not None
+    with p.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(FEATURE_COLUMNS + ("reason",) + (("u_true_px", "v_true_px") if truth else ()))
+        for k in range(len(table)):
+            row = [int(table.frame[k]), f"{table.t_s[k]:.9g}", f"{table.u_px[k]:.6f}",
+                   f"{table.v_px[k]:.6f}", int(bool(table.valid[k])), table.reason[k]]
+            if truth:
+                row += [f"{table.u_true_px[k]:.6f}", f"{table.v_true_px[k]:.6f}"]
+            w.writerow(row)
+    return p
+
+
+def read_features_csv(path: str | Path) -> FeatureTable:
+    """Read back a file written by :func:`write_features_csv`."""
+    p = Path(path)
+    try:
+        with p.open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except OSError as exc:
+        raise ParameterError(f"{p}: cannot be read ({exc})") from None
+    if rows and not set(FEATURE_COLUMNS) <= set(rows[0]):
+        raise ParameterError(f"{p}: expected the columns {','.join(FEATURE_COLUMNS)}")
+    col = lambda name, tp=float: np.asarray([tp(r[name]) for r in rows])  # noqa: E731
+    truth = bool(rows) and "u_true_px" in rows[0]
+    return FeatureTable(frame=col("frame", int).astype(np.int64), t_s=col("t_s"), u_px=col("u_px"),
+                        v_px=col("v_px"), valid=col("valid", int).astype(bool),
+                        reason=[r.get("reason", "") for r in rows],
+                        u_true_px=col("u_true_px") if truth else None,
+                        v_true_px=col("v_true_px") if truth else None)
