@@ -1,0 +1,238 @@
+"""Computed-torque control of seed 000 (Yime, Roldán, Villa, eqs. 50–54) and a joint PID.
+
+.. math::
+
+    \\tau = M(\\theta)\\,\\big(\\alpha_d + K_p(\\theta_d - \\theta) + K_v(\\omega_d - \\omega)
+            + K_i \\textstyle\\int(\\theta_d - \\theta)\\,dt\\big) + C(\\theta,\\omega)\\,\\omega + g(\\theta)
+
+``M`` from ``model.mass_matrix(q)`` [kg·m²], ``C ω + g`` from ``model.bias(q, qd)``
+[N·m].  With an exact model the error obeys ``ë + K_v ė + K_p e (+ K_i ∫e) = 0``.
+
+Desired joint motion (:class:`DesiredJointMotion`)
+------------------------------------------------
+From a Cartesian trajectory ``(p, ṗ, p̈)(t)`` [m, m/s, m/s²]:
+``θ_d = ik(p)``; ``ω_d = J⁻¹ ṗ``; ``α_d = J⁻¹ p̈ + (d/dt J⁻¹) ṗ`` (seed 000 eq. 44).
+If the model has the closed forms they are used: ``inverse_acceleration(p, v, a) →
+(q, qd, qdd)`` (:class:`robots.five_bar.FiveBar`, eqs. 18, 44–45), or
+``jacobian_inverse(q)`` with ``inverse_acceleration(q, p_dot, p_ddot) → qdd``.  Otherwise ``J⁻¹ =
+model.actuation_jacobian(q)`` and ``(d/dt J⁻¹) ṗ`` is the central difference of
+``J⁻¹(ik(p ± δ ṗ))`` along the path (δ = 1e-5 s of motion: truncation
+O(δ²) ≈ 1e-10 relative, round-off ≈ 1e-11/δ), i.e. the exact directional
+derivative of the path map, not a difference of the sampled trajectory.  The
+samples are cached on the control grid (``k = round(t/dt)``, modulo the period
+for a periodic path), so the hot path is a table look-up.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vsbase.errors import ParameterError
+from vsbase.params import check_nonnegative, check_positive
+
+FD_STEP_S = 1e-5
+
+
+@dataclass(frozen=True)
+class CTCGains:
+    """Computed-torque gains (scalars, applied as ``K·I``).
+
+    Parameters
+    ----------
+    kp : float
+        [1/s²], > 0 (seed 000 simulation: 20; experiment: 100).
+    kv : float
+        [1/s], > 0 (simulation: 10; experiment: 500).
+    ki : float
+        [1/s³], ≥ 0 (experiment: 10).
+    """
+
+    kp: float = 20.0
+    kv: float = 10.0
+    ki: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kp", check_positive("kp", self.kp))
+        object.__setattr__(self, "kv", check_positive("kv", self.kv))
+        object.__setattr__(self, "ki", check_nonnegative("ki", self.ki))
+
+
+SIMULATION_GAINS = CTCGains(20.0, 10.0, 0.0)
+EXPERIMENTAL_GAINS = CTCGains(100.0, 500.0, 10.0)
+
+
+@dataclass(frozen=True)
+class JointPIDGains:
+    """Joint-space PID gains: ``τ = Kp e + Kv ė + Ki ∫e (+ g(θ))``.
+
+    kp [N·m/rad] > 0, kv [N·m·s/rad] ≥ 0, ki [N·m/(rad·s)] ≥ 0.  Defaults are a
+    starting point for the five-bar (untuned, not from the seeds).
+    """
+
+    kp: float = 5.0
+    kv: float = 0.1
+    ki: float = 0.0
+    gravity_compensation: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kp", check_positive("kp", self.kp))
+        object.__setattr__(self, "kv", check_nonnegative("kv", self.kv))
+        object.__setattr__(self, "ki", check_nonnegative("ki", self.ki))
+
+
+def joint_motion(model, p, pd, pdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(θ_d, ω_d, α_d)`` for the Cartesian ``(p, ṗ, p̈)`` (see the module docstring)."""
+    p = np.asarray(p, dtype=float)
+    pd = np.asarray(pd, dtype=float)
+    pdd = np.asarray(pdd, dtype=float)
+    if hasattr(model, "inverse_acceleration") and not hasattr(model, "jacobian_inverse"):
+        # robots.five_bar: inverse_acceleration(p, v, a) -> (q, qd, qdd), eqs. 18, 44-45
+        q, qd, qdd = model.inverse_acceleration(p, pd, pdd)
+        return np.asarray(q, dtype=float), np.asarray(qd, dtype=float), np.asarray(qdd, dtype=float)
+    q = np.asarray(model.ik(p), dtype=float)
+    if hasattr(model, "jacobian_inverse") and hasattr(model, "inverse_acceleration"):
+        Jinv = np.asarray(model.jacobian_inverse(q), dtype=float)
+        qd = Jinv @ pd
+        qdd = np.asarray(model.inverse_acceleration(q, pd, pdd), dtype=float)
+        return q, qd, qdd
+    Jinv = np.asarray(model.actuation_jacobian(q), dtype=float)
+    qd = Jinv @ pd
+    d = FD_STEP_S
+    Jp = np.asarray(model.actuation_jacobian(np.asarray(model.ik(p + d * pd))), dtype=float)
+    Jm = np.asarray(model.actuation_jacobian(np.asarray(model.ik(p - d * pd))), dtype=float)
+    qdd = Jinv @ pdd + ((Jp - Jm) / (2.0 * d)) @ pd
+    return q, qd, qdd
+
+
+class DesiredJointMotion:
+    """Desired joint motion of a Cartesian trajectory, cached on the control grid.
+
+    Parameters
+    ----------
+    model
+        ``ik``, ``actuation_jacobian`` (or the closed forms, see the module docstring).
+    trajectory
+        ``sample(t) → (p, ṗ, p̈)``; with an attribute ``params.period_s`` it is
+        treated as periodic.
+    dt_s : float
+        Control period [s].
+    """
+
+    def __init__(self, model, trajectory, dt_s: float):
+        self.model = model
+        self.trajectory = trajectory
+        self.dt_s = check_positive("dt_s", dt_s)
+        period = getattr(getattr(trajectory, "params", None), "period_s", None)
+        self._n = None
+        if period is not None:
+            n = period / self.dt_s
+            if abs(n - round(n)) < 1e-9 * max(1.0, n):
+                self._n = int(round(n))
+        self._cache: dict[int, tuple] = {}
+
+    def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(θ_d, ω_d, α_d)`` at the control tick nearest ``t_s``."""
+        k = int(round(t_s / self.dt_s))
+        key = k % self._n if self._n else k
+        hit = self._cache.get(key)
+        if hit is None:
+            p, pd, pdd = self.trajectory.sample(key * self.dt_s)
+            hit = joint_motion(self.model, p, pd, pdd)
+            if len(self._cache) < 2_000_000:
+                self._cache[key] = hit
+        return hit
+
+
+class _JointTracker:
+    """Shared machinery of the joint-space controllers."""
+
+    log_columns = ("q1_ref", "q2_ref", "qd1_ref", "qd2_ref", "qdd1_ref", "qdd2_ref", "e1_rad", "e2_rad",
+                   "ed1_rad_s", "ed2_rad_s")
+
+    def __init__(self, model, desired, control_dt_s: float):
+        self.model = model
+        self.control_dt_s = check_positive("control_dt_s", control_dt_s)
+        if not isinstance(desired, DesiredJointMotion):
+            if not hasattr(desired, "sample"):
+                raise ParameterError(f"desired = {desired!r} is not allowed: expected a trajectory with "
+                                     "sample(t) -> (p, pd, pdd) or a DesiredJointMotion")
+            desired = DesiredJointMotion(model, desired, self.control_dt_s)
+        self.desired = desired
+        self.reset()
+
+    def reset(self) -> None:
+        self._I = None
+        self._log = (math.nan,) * len(self.log_columns)
+
+    def measure(self, t_s: float, m) -> None:
+        """Joint-space control ignores camera frames."""
+
+    def log_values(self) -> tuple[float, ...]:
+        return self._log
+
+    def _errors(self, t_s, q, qd):
+        qr, qdr, qddr = self.desired.at(t_s)
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qd, dtype=float)
+        e = qr - q
+        ed = qdr - qd
+        if self._I is None:
+            self._I = np.zeros_like(e)
+        self._log = (qr[0], qr[1], qdr[0], qdr[1], qddr[0], qddr[1], e[0], e[1], ed[0], ed[1])
+        return q, qd, qddr, e, ed
+
+
+class ComputedTorque(_JointTracker):
+    """Computed-torque controller (Controller protocol).
+
+    Parameters
+    ----------
+    gains : CTCGains
+    model
+        ``mass_matrix(q)``, ``bias(q, qd)`` (= C·qd + g) and the kinematics of
+        :class:`DesiredJointMotion`.
+    desired
+        A trajectory (``sample(t) → (p, ṗ, p̈)``, e.g.
+        :class:`vservo.references.CartesianCircle`) or a :class:`DesiredJointMotion`.
+    control_dt_s : float
+        Control period [s]; the integral is the rectangle rule at the ticks.
+    """
+
+    def __init__(self, gains: CTCGains, model, desired, *, control_dt_s: float = 1e-3):
+        if not isinstance(gains, CTCGains):
+            raise ParameterError(f"gains = {gains!r} is not allowed: expected CTCGains")
+        self.gains = gains
+        super().__init__(model, desired, control_dt_s)
+
+    def step(self, t_s: float, q, qd) -> np.ndarray:
+        q, qd, qddr, e, ed = self._errors(t_s, q, qd)
+        g = self.gains
+        acc = qddr + g.kp * e + g.kv * ed
+        if g.ki:
+            self._I = self._I + self.control_dt_s * e
+            acc = acc + g.ki * self._I
+        return self.model.mass_matrix(q) @ acc + np.asarray(self.model.bias(q, qd), dtype=float)
+
+
+class JointPID(_JointTracker):
+    """Joint-space PID ``τ = Kp e + Kv ė + Ki ∫e (+ g(θ))`` on the same desired motion (for comparison)."""
+
+    def __init__(self, gains: JointPIDGains, model, desired, *, control_dt_s: float = 1e-3):
+        if not isinstance(gains, JointPIDGains):
+            raise ParameterError(f"gains = {gains!r} is not allowed: expected JointPIDGains")
+        self.gains = gains
+        super().__init__(model, desired, control_dt_s)
+
+    def step(self, t_s: float, q, qd) -> np.ndarray:
+        q, qd, _, e, ed = self._errors(t_s, q, qd)
+        g = self.gains
+        tau = g.kp * e + g.kv * ed
+        if g.ki:
+            self._I = self._I + self.control_dt_s * e
+            tau = tau + g.ki * self._I
+        if g.gravity_compensation:
+            tau = tau + np.asarray(self.model.gravity(q), dtype=float)
+        return tau
