@@ -96,11 +96,15 @@ def _cmd_list(args) -> int:
     width = max((len(n) for n in exps), default=0)
     for name, exp in exps.items():
         print(f"{name:<{width}}  {exp.description}")
+    for name, reason in registry.broken().items():
+        print(f"{name:<{width}}  (unavailable: {reason})")
     return EXIT_OK
 
 
 def _cmd_run(args) -> int:
     exp = registry.get(args.name)
+    if hasattr(exp, "replay"):
+        raise ParameterError(f"{exp.name} is not a closed-loop run: use `vservo {exp.name} SOURCE`")
     cfg = exp.resolve_config(args.config, args.sets)
     out = Path(args.out) if args.out else default_out_dir(exp.name)
     outcome = execute(exp, cfg, out, video=args.video, uncertified=args.uncertified,

@@ -17,7 +17,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from vsbase.errors import ParameterError
+from vsbase.errors import ParameterError, VServoError
 from vsbase.params import from_mapping, load_toml, override, parse_assignment
 from vservo.interfaces import Controller, Measurement, Plant, Sensor
 from vservo.loop import LoopOptions, RunResult
@@ -79,7 +79,11 @@ class Experiment(abc.ABC):
         if config_file is not None:
             cfg = from_mapping(self.config_cls, load_toml(config_file), base=cfg)
         sets = dict(parse_assignment(a) for a in assignments)
-        return override(cfg, sets) if sets else cfg
+        return self.finalize(override(cfg, sets) if sets else cfg)
+
+    def finalize(self, cfg: Any) -> Any:
+        """Fill the values that depend on others (e.g. gains chosen by a start mode); default: as is."""
+        return cfg
 
     @abc.abstractmethod
     def build(self, cfg: Any) -> Setup:
@@ -97,6 +101,7 @@ class Experiment(abc.ABC):
 
 
 _REGISTRY: dict[str, Experiment] = {}
+_BROKEN: dict[str, str] = {}  # entry points that failed to load: name -> reason
 
 
 def register(experiment: Experiment) -> Experiment:
@@ -107,9 +112,19 @@ def register(experiment: Experiment) -> Experiment:
 
 def _load_entry_points() -> None:
     for ep in entry_points(group="vservo.experiments"):
-        if ep.name not in _REGISTRY:
+        if ep.name in _REGISTRY or ep.name in _BROKEN:
+            continue
+        try:
             obj = ep.load()
             _REGISTRY[ep.name] = obj() if isinstance(obj, type) else obj
+        except Exception as exc:  # noqa: BLE001 - one broken plugin must not hide the others
+            _BROKEN[ep.name] = f"{ep.value} failed to load: {type(exc).__name__}: {exc}"
+
+
+def broken() -> dict[str, str]:
+    """Experiments whose entry point failed to load, with the reason."""
+    _load_entry_points()
+    return dict(_BROKEN)
 
 
 def available() -> dict[str, Experiment]:
@@ -121,6 +136,8 @@ def available() -> dict[str, Experiment]:
 def get(name: str) -> Experiment:
     """The experiment called ``name``, or ParameterError listing the known ones."""
     exps = available()
+    if name in _BROKEN and name not in exps:
+        raise VServoError(f"experiment {name!r} cannot be used: {_BROKEN[name]}")
     if name not in exps:
         import difflib
         close = difflib.get_close_matches(name, list(exps), n=1)

@@ -1,0 +1,197 @@
+"""Seed 000's experiment: computed-torque control of the five-bar along a circle.
+
+The desired circle (Ø 100 mm centred at (77.5, 350) mm, period configurable:
+the seed does not state it) is mapped to joint space by IK, J⁻¹ and eq. (44);
+the law is ``τ = M(θ)(α_d + Kp e + Kv ė + Ki ∫e) + C(θ,ω)ω + g(θ)``.
+
+Two starts:
+
+``start = "trajectory"``
+    on the circle at its first point, moving with it, with the seed's
+    simulation gains (Kp = 20, Kv = 10) and no friction — the seed's Figs. 7–10;
+``start = "rest"``
+    at rest from θ2 = 0°, θ5 = 180° (the prototype's home) with the experimental
+    gains (Kp = 100, Kv = 500, Ki = 10) and joint friction — the seed's Figs. 11–13.
+
+Gains and friction left unset are chosen by the start (the resolved values are
+written to ``config.toml``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import robots
+from experiments import plots
+from experiments.metrics import circle_metrics
+from vsbase.errors import ParameterError, SingularConfiguration, UnreachablePoint
+from vsbase.params import check_choice, check_finite, check_nonnegative, check_positive
+from vservo.ctc import CTCGains, EXPERIMENTAL_GAINS, SIMULATION_GAINS, ComputedTorque, DesiredJointMotion
+from vservo.ctc import JointPID, JointPIDGains
+from vservo.experiment import Experiment, Setup
+from vservo.loop import LoopOptions, RunResult
+from vservo.references import CartesianCircle, CartesianCircleParams
+
+#: the seed's simulation figures (Figs. 8–10), shown beside ours
+PAPER = {"max_joint_error_rad": 0.014, "max_joint_velocity_error_rad_s": 0.008, "max_abs_torque_Nm": 0.4}
+
+
+@dataclass(frozen=True)
+class TrajectoryConfig:
+    """The desired circle: ``p(t) = c + r (cos(ωt + φ₀), ±sin(ωt + φ₀))``."""
+
+    period_s: float = 4.0
+    center_m: tuple[float, float] = (0.0775, 0.350)
+    diameter_m: float = 0.100
+    phase_deg: float = 0.0
+    direction: int = 1
+
+    def __post_init__(self) -> None:
+        check_positive("trajectory.period_s", self.period_s)
+        check_positive("trajectory.diameter_m", self.diameter_m)
+        for i, c in enumerate(self.center_m):
+            check_finite(f"trajectory.center_m[{i}]", c)
+        check_finite("trajectory.phase_deg", self.phase_deg)
+        check_choice("trajectory.direction", self.direction, (1, -1))
+
+
+@dataclass(frozen=True)
+class CTCConfig:
+    """Joint-space law and gains (``law = "pid"``: joint PID without the model, for comparison)."""
+
+    law: str = "ctc"
+    kp: float | None = None
+    kv: float | None = None
+    ki: float | None = None
+
+    def __post_init__(self) -> None:
+        check_choice("controller.law", self.law, ("ctc", "pid"))
+        for name in ("kp", "kv"):
+            if getattr(self, name) is not None:
+                check_positive(f"controller.{name}", getattr(self, name))
+        if self.ki is not None:
+            check_nonnegative("controller.ki", self.ki)
+
+
+@dataclass(frozen=True)
+class CircleRobotConfig:
+    """Joint friction of the five-bar (ours: the seed measures none); ``friction`` unset: by start."""
+
+    friction: bool | None = None
+    viscous_Nms: float = 0.01
+    coulomb_Nm: float = 0.02
+
+    def __post_init__(self) -> None:
+        check_nonnegative("robot.viscous_Nms", self.viscous_Nms)
+        check_nonnegative("robot.coulomb_Nm", self.coulomb_Nm)
+
+
+@dataclass(frozen=True)
+class CircleConfig:
+    """Configuration of ``vservo run circle``."""
+
+    duration_s: float = 8.0
+    seed: int = 0
+    physics_dt_s: float = 1e-4
+    control_dt_s: float = 1e-3
+    start: str = "trajectory"
+    encoder_velocity: str = "difference"
+    quantize_encoders: bool = True
+    trajectory: TrajectoryConfig = TrajectoryConfig()
+    controller: CTCConfig = CTCConfig()
+    robot: CircleRobotConfig = CircleRobotConfig()
+
+    def __post_init__(self) -> None:
+        check_positive("duration_s", self.duration_s)
+        check_positive("physics_dt_s", self.physics_dt_s)
+        check_positive("control_dt_s", self.control_dt_s)
+        check_choice("start", self.start, ("trajectory", "rest"))
+        check_choice("encoder_velocity", self.encoder_velocity, ("difference", "true"))
+
+
+class CircleExperiment(Experiment):
+    name = "circle"
+    description = ("seed 000: five-bar under computed torque along a Ø100 mm circle at (77.5, 350) mm "
+                   "(period 4 s by default)")
+    config_cls = CircleConfig
+
+    def finalize(self, cfg: CircleConfig) -> CircleConfig:
+        preset = SIMULATION_GAINS if cfg.start == "trajectory" else EXPERIMENTAL_GAINS
+        c = cfg.controller
+        ctrl = dataclasses.replace(c, kp=preset.kp if c.kp is None else c.kp,
+                                   kv=preset.kv if c.kv is None else c.kv,
+                                   ki=preset.ki if c.ki is None else c.ki)
+        friction = cfg.start == "rest" if cfg.robot.friction is None else cfg.robot.friction
+        return dataclasses.replace(cfg, controller=ctrl, robot=dataclasses.replace(cfg.robot, friction=friction))
+
+    def build(self, cfg: CircleConfig) -> Setup:
+        cfg = self.finalize(cfg)
+        base = robots.five_bar()
+        params = base.params
+        if cfg.robot.friction:
+            params = dataclasses.replace(params, viscous_Nms=cfg.robot.viscous_Nms, coulomb_Nm=cfg.robot.coulomb_Nm)
+        model = robots.five_bar(params)
+        tr = cfg.trajectory
+        circle = CartesianCircle(CartesianCircleParams(center_m=tr.center_m, diameter_m=tr.diameter_m,
+                                                       period_s=tr.period_s, phase_rad=math.radians(tr.phase_deg),
+                                                       direction=tr.direction))
+        self._check_path(model, circle)
+        desired = DesiredJointMotion(model, circle, cfg.control_dt_s)
+        c = cfg.controller
+        if c.law == "ctc":
+            ctrl = ComputedTorque(CTCGains(c.kp, c.kv, c.ki), model, desired, control_dt_s=cfg.control_dt_s)
+        else:
+            ctrl = JointPID(JointPIDGains(c.kp, c.kv, c.ki), model, desired, control_dt_s=cfg.control_dt_s)
+        if cfg.start == "trajectory":
+            q0, qd0, _ = desired.at(0.0)
+        else:
+            q0, qd0 = np.array([0.0, math.pi]), np.zeros(2)
+        plant = model.plant(physics_dt_s=cfg.physics_dt_s)
+        return Setup(plant=plant, controller=ctrl, sensor=None,
+                     options=LoopOptions(duration_s=cfg.duration_s, control_dt_s=cfg.control_dt_s,
+                                         encoder_velocity=cfg.encoder_velocity,
+                                         quantize_encoders=cfg.quantize_encoders),
+                     seed=cfg.seed, robot=model.name, controller_name=f"{c.law}",
+                     q0=np.asarray(q0), qd0=np.asarray(qd0),
+                     extra={"paper": PAPER,
+                            "headline": ["max_joint_error_rad", "max_joint_velocity_error_rad_s",
+                                         "max_abs_torque_Nm", "max_path_error_m", "max_tracking_error_m"]})
+
+    @staticmethod
+    def _check_path(model, circle: CartesianCircle, n: int = 72) -> None:
+        """Refuse a circle that leaves the workspace or passes near a singularity."""
+        for k in range(n):
+            p = circle.sample(k * circle.params.period_s / n)[0]
+            try:
+                q = model.ik(p)
+            except (UnreachablePoint, SingularConfiguration) as exc:
+                raise ParameterError(f"trajectory: the circle reaches ({p[0]:.4f}, {p[1]:.4f}) m, which the "
+                                     f"five-bar cannot use: {exc}") from None
+            cond = np.linalg.cond(model.actuation_jacobian(q))
+            if cond > 1e3:
+                raise ParameterError(f"trajectory: the circle passes ({p[0]:.4f}, {p[1]:.4f}) m, too close "
+                                     f"to a singularity (cond(J⁻¹) = {cond:.3g} > 1e3)")
+
+    def _desired_path(self, cfg: CircleConfig, t: np.ndarray) -> np.ndarray:
+        tr = cfg.trajectory
+        circle = CartesianCircle(CartesianCircleParams(center_m=tr.center_m, diameter_m=tr.diameter_m,
+                                                       period_s=tr.period_s, phase_rad=math.radians(tr.phase_deg),
+                                                       direction=tr.direction))
+        return np.array([circle.sample(ti)[0] for ti in t])
+
+    def metrics(self, cfg: CircleConfig, setup: Setup, result: RunResult) -> dict:
+        log = result.log
+        p_ref = self._desired_path(cfg, log["t_s"])
+        return circle_metrics(log, p_ref, cfg.trajectory.center_m, 0.5 * cfg.trajectory.diameter_m)
+
+    def plots(self, cfg: CircleConfig, setup: Setup, result: RunResult, out_dir: Path) -> list[Path]:
+        log = result.log
+        p_ref = self._desired_path(cfg, log["t_s"])
+        return [plots.plane_path(log, out_dir, p_ref), plots.joint_errors(log, out_dir, "position"),
+                plots.joint_errors(log, out_dir, "velocity"),
+                plots.torques(log, out_dir, setup.plant.tau_max_Nm)]

@@ -1,0 +1,179 @@
+"""``vservo replay SOURCE``: recorded frames through the tracker and, open loop, the controller.
+
+Frames come from a video file or an image folder (:func:`camera.open_source`)
+and go through the same :class:`camera.Tracker` as the synthetic camera's.
+``features.csv`` has the columns ``frame,t_s,u_px,v_px,valid`` (then
+``reason`` and, with a sidecar, the true positions).  With
+``controller.robot`` set, the IBVS-PID law runs open loop on the features, at
+its control rate with each frame delivered at its timestamp, and
+``controller_log.csv`` holds the torques it would command: the joint
+configuration is taken from the sidecar's true end-effector positions by IK
+when the recording has them, otherwise the robot's home configuration.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import robots
+from camera import Tracker, TrackerParams, open_source, track_source, write_features_csv
+from experiments import plots
+from experiments.config import SquareReferenceConfig
+from vsbase.errors import ParameterError, VServoError
+from vsbase.measurement import Measurement
+from vsbase.params import check_choice, check_int, check_nonnegative, check_positive, check_range
+from vsbase.planar import PlanarCamera
+from vservo.experiment import Experiment
+from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
+from vservo.references import SquareWaveParams, SquareWaveReference
+from vservo.runlog import RunLog
+from vservo.session import write_json
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Tracker options (:class:`camera.TrackerParams`): a bright marker on a dark background by default."""
+
+    polarity: str = "bright"
+    threshold_mode: str = "fixed"
+    threshold: int = 128
+    min_area_px: float = 4.0
+    max_area_px: float = 5000.0
+    roi_half_px: int = 16
+
+    def __post_init__(self) -> None:
+        check_choice("tracker.polarity", self.polarity, ("bright", "dark"))
+        check_choice("tracker.threshold_mode", self.threshold_mode, ("fixed", "otsu"))
+        check_int("tracker.threshold", self.threshold, 1, 254)
+        check_positive("tracker.min_area_px", self.min_area_px)
+        check_positive("tracker.max_area_px", self.max_area_px)
+        check_int("tracker.roi_half_px", self.roi_half_px, 2, 4096)
+
+
+@dataclass(frozen=True)
+class ReplayControllerConfig:
+    """The law run open loop on the features; ``robot = "none"``: tracking only."""
+
+    robot: str = "none"
+    a: float = 150.0
+    k1: float = 3.863e-6
+    k2: float = 9.66e-9
+    k3: float = 5.73e-8
+    control_dt_s: float = 1e-3
+    rotation_deg: float = 30.0
+    handedness: int = -1
+
+    def __post_init__(self) -> None:
+        check_choice("controller.robot", self.robot, ("none", "three_rrr", "five_bar"))
+        for name in ("a", "k1", "k2"):
+            check_positive(f"controller.{name}", getattr(self, name))
+        check_nonnegative("controller.k3", self.k3)
+        check_positive("controller.control_dt_s", self.control_dt_s)
+        check_range("controller.rotation_deg", self.rotation_deg, -360.0, 360.0)
+        check_choice("controller.handedness", self.handedness, (1, -1))
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """Configuration of ``vservo replay`` (``source`` and ``fps`` also from the command line)."""
+
+    source: str = ""
+    fps: float | None = None
+    tracker: TrackerConfig = TrackerConfig()
+    controller: ReplayControllerConfig = ReplayControllerConfig()
+    reference: SquareReferenceConfig = SquareReferenceConfig()
+
+    def __post_init__(self) -> None:
+        if self.fps is not None:
+            check_positive("fps", self.fps)
+
+
+class ReplayExperiment(Experiment):
+    name = "replay"
+    description = "recorded frames (video file or image folder) through the tracker and, open loop, the controller"
+    config_cls = ReplayConfig
+
+    def build(self, cfg):
+        raise ParameterError("replay is not a closed-loop run: use `vservo replay SOURCE [--out DIR]`")
+
+    def certificate(self, cfg):
+        return None
+
+    def replay(self, cfg: ReplayConfig, out_dir: str | Path) -> dict:
+        """Track the source, run the controller open loop, write the results; returns the summary."""
+        if not cfg.source:
+            raise ParameterError("source = '' is not allowed: give a video file or an image folder")
+        t = cfg.tracker
+        tracker = Tracker(TrackerParams(polarity=t.polarity, threshold_mode=t.threshold_mode,
+                                        threshold=t.threshold, min_area_px=t.min_area_px,
+                                        max_area_px=t.max_area_px, roi_half_px=t.roi_half_px))
+        src = open_source(cfg.source, fps=cfg.fps)
+        try:
+            table = track_source(src, tracker)
+            size, truth = src.frame_size, src.truth
+        finally:
+            src.close()
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        write_features_csv(out / "features.csv", table)
+        summary = {"experiment": "replay", "source": str(cfg.source), **table.summary,
+                   "headline": ["frames", "valid", "invalid", "fps", "track_fps", "decode_fps"]}
+        if "rms_error_px" in table.summary:
+            summary["headline"] += ["rms_error_px", "max_error_px"]
+        files = ["features.csv"]
+        if cfg.controller.robot != "none" and len(table) > 1:
+            log = self._open_loop(cfg, table, size, truth)
+            log.to_csv(out / "controller_log.csv")
+            files += ["controller_log.csv", plots.torques(log, out, title="Torques the law would command").name]
+            n = 3 if cfg.controller.robot == "three_rrr" else 2
+            summary["max_abs_torque_Nm"] = [float(np.nanmax(np.abs(log[f"tau{i + 1}"]))) for i in range(n)]
+            summary["headline"].append("max_abs_torque_Nm")
+        summary["files"] = files
+        write_json(out / "summary.json", summary)
+        return summary
+
+    def _open_loop(self, cfg: ReplayConfig, table, size, truth) -> RunLog:
+        c, r = cfg.controller, cfg.reference
+        model = robots.three_rrr() if c.robot == "three_rrr" else robots.five_bar()
+        w, h = size
+        center = ((w - 1) / 2.0, (h - 1) / 2.0)
+        est = PlanarCamera(h_px_per_m=1.0, theta_rad=math.radians(c.rotation_deg), handedness=c.handedness,
+                           c_px=center)
+        ref = SquareWaveReference(SquareWaveParams(
+            center_px=center, amplitude_px=(r.amplitude_px, r.amplitude_px),
+            frequency_hz=(r.frequency_hz, r.frequency_hz), phase_rad=(0.0, math.radians(r.phase_v_deg)),
+            prefilter_rad_s=r.prefilter_rad_s), dt_s=c.control_dt_s)
+        frame_period = float(np.median(np.diff(table.t_s)))
+        ctrl = IBVSPID(IBVSPIDGains(c.a, c.k1, c.k2, c.k3), model, est, ref, control_dt_s=c.control_dt_s,
+                       frame_period_s=max(frame_period, c.control_dt_s),
+                       options=IBVSPIDOptions(raise_on_lost=False))
+        q_home = model.home()
+        has_truth = truth is not None and "x_true_m" in truth and np.isfinite(truth["x_true_m"]).any()
+        t_end = float(table.t_s[-1])
+        n_ticks = int(math.floor((t_end - table.t_s[0]) / c.control_dt_s + 1e-9)) + 1
+        n = model.n_active
+        cols = ["t_s", *[f"tau{i + 1}" for i in range(n)], *ctrl.log_columns]
+        log = RunLog(cols, n_ticks)
+        ctrl.reset()
+        k = 0
+        q = q_home
+        for i in range(n_ticks):
+            t = float(table.t_s[0]) + i * c.control_dt_s
+            while k < len(table) and table.t_s[k] <= t + 1e-9:
+                ctrl.measure(t, Measurement(float(table.t_s[k]), table.uv_px[k], bool(table.valid[k])))
+                if has_truth and k < len(truth["x_true_m"]):
+                    p = np.array([truth["x_true_m"][k], truth["y_true_m"][k]])
+                    if np.all(np.isfinite(p)):
+                        try:
+                            ik = model.ik(p)
+                            q = ik[0] if isinstance(ik, tuple) else ik
+                        except VServoError:
+                            q = q_home
+                k += 1
+            tau = ctrl.step(t, q, np.zeros(n))
+            log.append([t, *tau, *ctrl.log_values()])
+        return log

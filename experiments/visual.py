@@ -1,0 +1,186 @@
+"""The square-reference experiments of seed 001: IBVS-PID through the camera, on either robot.
+
+``square`` runs the redundant 3-RRR in the horizontal plane; ``square-fivebar``
+the same law on the five-bar in the vertical plane, where gravity makes the
+integral action and gravity compensation matter.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import robots
+from experiments import plots
+from experiments.config import CameraConfig, FaultConfig, IBVSConfig, RobotConfig, SquareReferenceConfig
+from experiments.metrics import square_metrics
+from experiments.scene import CameraVideo, SceneSensor, estimate_of, make_camera, make_sensor
+from vsbase.errors import ParameterError, UnreachablePoint, SingularConfiguration
+from vsbase.params import check_positive
+from vservo.certificate import certify
+from vservo.experiment import Experiment, Setup
+from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
+from vservo.loop import LoopOptions, RunResult
+from vservo.references import SquareWaveParams, SquareWaveReference
+
+
+@dataclass(frozen=True)
+class SquareConfig:
+    """Configuration of ``vservo run square`` (keys as in ``config.toml``)."""
+
+    duration_s: float = 10.0
+    seed: int = 0
+    physics_dt_s: float = 1e-4
+    control_dt_s: float = 1e-3
+    camera: CameraConfig = CameraConfig()
+    controller: IBVSConfig = IBVSConfig()
+    reference: SquareReferenceConfig = SquareReferenceConfig()
+    robot: RobotConfig = RobotConfig()
+    faults: FaultConfig = FaultConfig()
+
+    def __post_init__(self) -> None:
+        check_positive("duration_s", self.duration_s)
+        check_positive("physics_dt_s", self.physics_dt_s)
+        check_positive("control_dt_s", self.control_dt_s)
+
+
+@dataclass(frozen=True)
+class SquareFiveBarConfig(SquareConfig):
+    """Configuration of ``vservo run square-fivebar`` (gravity compensation on by default)."""
+
+    controller: IBVSConfig = IBVSConfig(gravity_compensation=True)
+
+
+def _model(kind: str, robot_cfg: RobotConfig):
+    base = robots.three_rrr() if kind == "three_rrr" else robots.five_bar()
+    if not robot_cfg.friction:
+        return base
+    params = dataclasses.replace(base.params, viscous_Nms=robot_cfg.viscous_Nms,
+                                 coulomb_Nm=robot_cfg.coulomb_Nm)
+    return robots.three_rrr(params) if kind == "three_rrr" else robots.five_bar(params)
+
+
+def _region(planar, center_px, half_px: float, n: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Image grid ``center ± half_px`` [px] and its plane points [m]."""
+    g = np.linspace(-half_px, half_px, n)
+    img = np.array([[center_px[0] + a, center_px[1] + b] for a in g for b in g])
+    return img, planar.to_world(img)
+
+
+def check_reference(model, cam_cfg: CameraConfig, img_pts: np.ndarray, world_pts: np.ndarray) -> None:
+    """Refuse a reference that leaves the image or the robot's well-conditioned workspace."""
+    margin = 2.0
+    w, h = cam_cfg.width_px, cam_cfg.height_px
+    for (u, v) in img_pts:
+        if not (margin <= u <= w - 1 - margin and margin <= v <= h - 1 - margin):
+            raise ParameterError(
+                f"reference.amplitude_px: the reference reaches (u, v) = ({u:.1f}, {v:.1f}) px, outside "
+                f"the {w}×{h} image (keep it {margin:g} px inside)")
+    for p in world_pts:
+        try:
+            q = model.ik(p)
+            q = q[0] if isinstance(q, tuple) else q
+            S = model.actuation_jacobian(q)
+        except (UnreachablePoint, SingularConfiguration) as exc:
+            raise ParameterError(f"reference: the point ({p[0]:.4f}, {p[1]:.4f}) m it asks for is not "
+                                 f"usable: {exc}") from None
+        smin = float(np.linalg.svd(S, compute_uv=False)[-1])
+        if not math.isfinite(smin) or np.linalg.cond(S) > 1e3:
+            raise ParameterError(f"reference: the point ({p[0]:.4f}, {p[1]:.4f}) m is too close to a "
+                                 f"singularity (cond(S) = {np.linalg.cond(S):.3g} > 1e3)")
+
+
+class SquareExperiment(Experiment):
+    """Seed 001's experiment: square-wave image references under IBVS-PID."""
+
+    name = "square"
+    description = ("seed 001: 3-RRR under IBVS-PID, 128×128 camera at 500 frames/s, 16 px square "
+                   "references at 0.2 Hz")
+    config_cls = SquareConfig
+    robot_kind = "three_rrr"
+
+    def build(self, cfg: SquareConfig) -> Setup:
+        model = _model(self.robot_kind, cfg.robot)
+        p0 = model.workspace_center()
+        q0 = model.home()
+        plant = model.plant(physics_dt_s=cfg.physics_dt_s,
+                            disturbance_N=cfg.robot.disturbance_N if cfg.robot.disturbance else (0.0, 0.0))
+        cam = make_camera(cfg.camera, p0)
+        true_planar = cam.planar()
+        est = estimate_of(true_planar, cfg.camera)
+        c = cfg.controller
+        gains = IBVSPIDGains(a=c.a, k1=c.k1, k2=c.k2, k3=c.k3 if c.integral else 0.0)
+        r = cfg.reference
+        center = np.asarray(true_planar.c_px)
+        img_pts, world_pts = _region(true_planar, center, r.amplitude_px + 2.0)
+        check_reference(model, cfg.camera, img_pts, world_pts)
+        frame_period = 1.0 / cfg.camera.fps
+        cert = certify(gains, model, world_pts, true_planar, est, frame_period_s=frame_period,
+                       latency_s=cfg.camera.latency_s + 0.5 * cfg.camera.exposure_s,
+                       control_dt_s=cfg.control_dt_s, discretization=c.discretization,
+                       gravity_compensation=c.gravity_compensation)
+        ref = SquareWaveReference(SquareWaveParams(
+            center_px=(float(center[0]), float(center[1])), amplitude_px=(r.amplitude_px, r.amplitude_px),
+            frequency_hz=(r.frequency_hz, r.frequency_hz), phase_rad=(0.0, math.radians(r.phase_v_deg)),
+            prefilter_rad_s=r.prefilter_rad_s), dt_s=cfg.control_dt_s)
+        options = IBVSPIDOptions(discretization=c.discretization, invalid_policy=c.invalid_policy,
+                                 lost_timeout_s=c.lost_timeout_s, anti_windup=c.anti_windup,
+                                 tau_max_Nm=tuple(float(t) for t in plant.tau_max_Nm),
+                                 gravity_compensation=c.gravity_compensation)
+        ctrl = IBVSPID(gains, model, est, ref, control_dt_s=cfg.control_dt_s, frame_period_s=frame_period,
+                       options=options, true_camera=true_planar)
+        sensor = make_sensor(cam, cfg.camera, cfg.faults)
+        notes = []
+        if gains.k3 > 0:
+            notes.append(f"integral time constant k1/k3 = {gains.k1 / gains.k3:.3g} s: over a "
+                         f"{cfg.duration_s:g} s run the integral action removes only a fraction of a "
+                         "steady-state error (raise controller.k3 to see it act)")
+
+        def video(out_dir: Path):
+            return CameraVideo(out_dir, sensor, lambda: tuple(ctrl.log_values()[:2]))
+
+        return Setup(plant=plant, controller=ctrl, sensor=SceneSensor(sensor, plant, cfg.camera.draw_links),
+                     options=LoopOptions(duration_s=cfg.duration_s, control_dt_s=cfg.control_dt_s),
+                     seed=cfg.seed, robot=model.name, controller_name="ibvs_pid", q0=q0,
+                     certificate=cert, notes=notes, video=video,
+                     extra={"camera_planar": {"h_px_per_m": true_planar.h_px_per_m,
+                                              "theta_deg": math.degrees(true_planar.theta_rad),
+                                              "handedness": true_planar.handedness,
+                                              "c_px": list(true_planar.c_px)},
+                            "reference_center_px": center.tolist(),
+                            "integral_time_constant_s": gains.k1 / gains.k3 if gains.k3 > 0 else None,
+                            "headline": ["rise_time_s", "overshoot_pct", "settling_time_s",
+                                         "steady_state_error_px", "max_error_before_switch_px",
+                                         "max_abs_torque_Nm"]})
+
+    def certificate(self, cfg: SquareConfig):
+        return self.build(cfg).certificate
+
+    def metrics(self, cfg: SquareConfig, setup: Setup, result: RunResult) -> dict:
+        log = result.log
+        r = cfg.reference
+        y = np.stack([log["u_px"], log["v_px"]], axis=1)
+        m = square_metrics(log["t_s"], y, log["valid"] > 0.5, np.asarray(setup.extra["reference_center_px"]),
+                           r.amplitude_px, r.frequency_hz, (0.0, r.phase_v_deg))
+        n = setup.plant.n_active
+        m["max_abs_torque_Nm"] = [float(np.max(np.abs(log[f"tau{i + 1}"]))) for i in range(n)]
+        return m
+
+    def plots(self, cfg: SquareConfig, setup: Setup, result: RunResult, out_dir: Path) -> list[Path]:
+        log = result.log
+        return [plots.image_trajectory(log, out_dir), plots.features(log, out_dir),
+                plots.image_error(log, out_dir), plots.torques(log, out_dir, setup.plant.tau_max_Nm)]
+
+
+class SquareFiveBarExperiment(SquareExperiment):
+    """The same law on the five-bar in the vertical plane (gravity)."""
+
+    name = "square-fivebar"
+    description = ("IBVS-PID on the five-bar in the vertical plane (gravity; gravity compensation "
+                   "on by default), the same camera and square references")
+    config_cls = SquareFiveBarConfig
+    robot_kind = "five_bar"
