@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 
 from vsbase.errors import ParameterError, SimulationDiverged
-from vsbase.params import check_choice, check_positive
+from vsbase.params import check_choice, check_multiple, check_nonnegative, check_positive
 from vservo.encoders import EncoderReader
 from vservo.interfaces import Controller, Measurement, Plant, Sensor
 from vservo.progress import Progress
@@ -43,6 +43,13 @@ class LoopOptions:
         Round joint readings to whole encoder counts.
     max_loop_gap_m : float
         Loop-closure gap [m] beyond which the plant is declared diverged.
+    gap_check_period_s : float
+        How often the loop-closure gap is checked [s] (non-finite states are
+        checked at every control tick).
+    latency_jitter_s : float
+        Extra capture-to-controller delay per frame, uniform over whole ticks in
+        ``[0, latency_jitter_s]`` and drawn from the run's generator; frames still
+        arrive in capture order (a late frame holds back the next).
     progress : bool or None
         Progress bar on stderr; None: only when stderr is a terminal.
     """
@@ -52,6 +59,8 @@ class LoopOptions:
     encoder_velocity: str = "difference"
     quantize_encoders: bool = True
     max_loop_gap_m: float = 1e-3
+    gap_check_period_s: float = 0.01
+    latency_jitter_s: float = 0.0
     progress: bool | None = None
 
     def __post_init__(self) -> None:
@@ -59,6 +68,8 @@ class LoopOptions:
         check_positive("control_dt_s", self.control_dt_s)
         check_choice("encoder_velocity", self.encoder_velocity, ("difference", "true"))
         check_positive("max_loop_gap_m", self.max_loop_gap_m)
+        check_positive("gap_check_period_s", self.gap_check_period_s)
+        check_nonnegative("latency_jitter_s", self.latency_jitter_s)
 
 
 @dataclass
@@ -120,6 +131,9 @@ def run_loop(plant: Plant, controller: Controller, sensor: Sensor | None, option
     tau_max = np.asarray(plant.tau_max_Nm, dtype=float)
     h, N, Nc = sched.physics_dt_s, sched.n_total, sched.n_control
     Nf, Nl = sched.n_frame, sched.n_latency
+    Nj = 0 if options.latency_jitter_s == 0.0 else check_multiple(
+        "latency_jitter_s", options.latency_jitter_s, h)
+    n_gap = max(1, round(options.gap_check_period_s / options.control_dt_s))
     tau = np.zeros(n)
     held = [math.nan, math.nan, 0.0, math.nan]  # u_px, v_px, valid, frame_t_s
     arrivals: deque[tuple[int, Measurement]] = deque()
@@ -142,7 +156,10 @@ def run_loop(plant: Plant, controller: Controller, sensor: Sensor | None, option
                 result.invalid_frames += not m.valid
                 if frame_sink is not None:
                     frame_sink(m, np.mean(samples, axis=0))
-                arrivals.append((tick + Nl, m))
+                arrival = tick + Nl + (int(rng.integers(0, Nj + 1)) if Nj else 0)
+                if arrivals and arrival < arrivals[-1][0]:
+                    arrival = arrivals[-1][0]  # frames arrive in capture order
+                arrivals.append((arrival, m))
                 next_cap += Nf
                 samples = []
                 samples_due = deque(sched.sample_ticks(next_cap))
@@ -161,7 +178,7 @@ def run_loop(plant: Plant, controller: Controller, sensor: Sensor | None, option
                 q_true, qd_true = plant.q, plant.qd
                 if not (np.all(np.isfinite(q_true)) and np.all(np.isfinite(qd_true))):
                     raise SimulationDiverged(f"non-finite plant state at t = {t:.4f} s: q = {q_true}")
-                gap = plant.loop_gap_m()
+                gap = plant.loop_gap_m() if (next_ctrl // Nc) % n_gap == 0 else 0.0
                 if gap > options.max_loop_gap_m:
                     raise SimulationDiverged(f"loop-closure gap {gap * 1e3:.3g} mm at t = {t:.4f} s exceeds "
                                              f"max_loop_gap_m = {options.max_loop_gap_m * 1e3:.3g} mm")

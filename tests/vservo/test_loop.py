@@ -128,3 +128,30 @@ def test_point_mass_matches_closed_form():
     res = run_loop(_plant(), ctrl, None, LoopOptions(duration_s=0.1), np.random.default_rng(0))
     t = res.log["t_s"]
     np.testing.assert_allclose(res.log["x_m"], 0.5 * t ** 2, rtol=1e-12, atol=1e-15)
+
+
+def test_latency_jitter_delays_within_bounds_and_keeps_order():
+    sensor = GroundTruthSensor(fps=500.0, latency_s=2e-3)
+    ctrl = ScriptedController(lambda t: [0.0, 0.0])
+    res = run_loop(_plant(), ctrl, sensor, LoopOptions(duration_s=0.2, latency_jitter_s=1e-3),
+                   np.random.default_rng(3))
+    assert res.error is None
+    arrivals = np.array([t for t, _ in ctrl.measured])
+    delays = arrivals - np.array([m.t_capture_s for _, m in ctrl.measured])
+    assert np.all(np.diff(arrivals) >= 0)  # in capture order
+    assert delays.min() >= 2e-3 - 1e-12 and delays.max() <= 3e-3 + 1e-12
+    assert len(np.unique(np.round(delays, 6))) > 3  # it does jitter
+
+
+def test_loop_gap_divergence_stops_run():
+    class Gappy(PointMassPlant):
+        def loop_gap_m(self):
+            return 0.0 if self.t_s < 0.05 else 5e-3
+
+    ctrl = ScriptedController(lambda t: [0.0, 0.0])
+    res = run_loop(Gappy(PointMassParams(physics_dt_s=H)), ctrl, None, LoopOptions(duration_s=0.2),
+                   np.random.default_rng(0))
+    from vsbase.errors import SimulationDiverged
+    assert isinstance(res.error, SimulationDiverged) and "loop-closure gap" in str(res.error)
+    # checked every gap_check_period_s = 10 ms: stops at the first check at or after 50 ms
+    assert res.log["t_s"][-1] == pytest.approx(0.049)
