@@ -63,9 +63,23 @@ def read_sidecar(path: str | Path) -> dict[str, np.ndarray]:
             raise FrameSourceError(f"{p}: line {i + 2} of the sidecar CSV is not {n} numbers: "
                                    f"{','.join(row)!r}") from None
     out = {c: data[:, j] for j, c in enumerate(SIDECAR_COLUMNS)}
-    if not np.all(np.isfinite(out["t_s"])) or np.any(np.diff(out["t_s"]) <= 0):
-        raise FrameSourceError(f"{p}: the sidecar's t_s column must be finite and increasing")
-    out["frame"] = out["frame"].astype(np.int64)
+    t, frame = out["t_s"], out["frame"]
+    bad = np.flatnonzero(~np.isfinite(t))
+    if bad.size:
+        raise FrameSourceError(f"{p}: line {bad[0] + 2}: t_s = {float(t[bad[0]])!r} is not allowed: the sidecar's "
+                               "t_s column must be finite and increasing")
+    for col, values in (("t_s", t), ("frame", frame)):
+        d = np.diff(values)
+        for kind, idx in (("duplicated", np.flatnonzero(d == 0)), ("backwards", np.flatnonzero(d < 0))):
+            if idx.size:
+                i = int(idx[0])
+                raise FrameSourceError(
+                    f"{p}: {kind} {col} at lines {i + 2} and {i + 3} ({float(values[i])!r} then "
+                    f"{float(values[i + 1])!r}; "
+                    f"{idx.size} place(s) in all): the sidecar's {col} column must be increasing")
+    if not np.all(np.isfinite(frame)) or np.any(frame != np.round(frame)):
+        raise FrameSourceError(f"{p}: the sidecar's frame column must hold whole frame numbers")
+    out["frame"] = frame.astype(np.int64)
     return out
 
 

@@ -42,6 +42,19 @@ def natural_key(name: str) -> list:
     return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", name)]
 
 
+def _quiet(fn):
+    """Call ``fn()`` with OpenCV's own warnings off (our FrameSourceError says what is wrong)."""
+    log = getattr(getattr(cv2, "utils", None), "logging", None)
+    if log is None:  # pragma: no cover - an OpenCV build without the logging module
+        return fn()
+    level = log.getLogLevel()
+    log.setLogLevel(log.LOG_LEVEL_ERROR)
+    try:
+        return fn()
+    finally:
+        log.setLogLevel(level)
+
+
 def _check_fps(path, fps) -> float:
     try:
         return check_positive("fps", fps)
@@ -88,7 +101,9 @@ class VideoFileSource(FrameSource):
     path : str or Path
     fps : float, optional
         Overrides the container's frame rate.  Timestamps come from the
-        sidecar ``<stem>.frames.csv`` when it exists, else ``index / fps``.
+        sidecar ``<stem>.frames.csv`` when it exists (refused when they are
+        not finite, repeat or go backwards, or when its row count differs
+        from the video's frame count), else ``index / fps``.
     """
 
     def __init__(self, path: str | Path, fps: float | None = None):
@@ -136,7 +151,7 @@ class VideoFileSource(FrameSource):
             self.fps = float(f)
 
     def _open(self) -> cv2.VideoCapture:
-        cap = cv2.VideoCapture(self.path, cv2.CAP_FFMPEG)
+        cap = _quiet(lambda: cv2.VideoCapture(self.path, cv2.CAP_FFMPEG))
         if not cap.isOpened():
             raise FrameSourceError(f"{self.path}: cannot be opened as a video (not a video file, "
                                    "a truncated container or an unsupported codec)")
@@ -191,7 +206,10 @@ class ImageFolderSource(FrameSource):
     The frame number of a file is the last integer in its name; timestamps
     are ``(number − first number) / fps`` when every file has one (so a gap
     keeps the time axis), else ``index / fps``.  Gaps in the numbering are
-    listed in :attr:`warnings`.
+    listed in :attr:`warnings`; a number that repeats (``f1.png``,
+    ``f01.png``) or goes backwards in name order (``a2.png``, ``b1.png``)
+    would give duplicated or backwards timestamps and is refused
+    (FrameSourceError).
     """
 
     def __init__(self, path: str | Path, fps: float | None):
@@ -218,7 +236,14 @@ class ImageFolderSource(FrameSource):
                     self.warnings.append(f"{p}: gap in numbering: {b - a - 1} frame(s) missing between "
                                          f"{fa.name} and {fb.name}")
                 elif b == a:
-                    self.warnings.append(f"{p}: duplicate frame number {a}: {fa.name}, {fb.name}")
+                    raise FrameSourceError(
+                        f"{p}: duplicate frame number {a}: {fa.name} and {fb.name} would have the same "
+                        f"timestamp (frame k is at t = k / fps); remove one or renumber the files")
+                elif b < a:
+                    raise FrameSourceError(
+                        f"{p}: frame numbers go backwards in name order: {fa.name} (frame {a}) is followed "
+                        f"by {fb.name} (frame {b}), so time would go backwards (frame k is at t = k / fps); "
+                        "rename the files so that their last numbers increase")
         first = self._read(files[0])
         self.frame_size = (int(first.shape[1]), int(first.shape[0]))
         self.frame_count = len(files)
@@ -244,7 +269,7 @@ class DeviceSource(FrameSource):
     def __init__(self, index: int, fps: float | None = None):
         super().__init__()
         self.path = f"device {index}"
-        self._cap = cv2.VideoCapture(int(index))
+        self._cap = _quiet(lambda: cv2.VideoCapture(int(index)))
         if not self._cap.isOpened():
             raise FrameSourceError(f"{self.path}: the camera device cannot be opened")
         ok, first = self._cap.read()

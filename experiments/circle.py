@@ -28,9 +28,10 @@ import numpy as np
 
 import robots
 from experiments import plots
+from experiments.config import check_common
 from experiments.metrics import circle_metrics
 from vsbase.errors import ParameterError, SingularConfiguration, UnreachablePoint
-from vsbase.params import check_choice, check_finite, check_nonnegative, check_positive
+from vsbase.params import check_choice, check_finite, check_nonnegative, check_positive, check_range
 from vservo.ctc import CTCGains, EXPERIMENTAL_GAINS, SIMULATION_GAINS, ComputedTorque, DesiredJointMotion
 from vservo.ctc import JointPID, JointPIDGains
 from vservo.experiment import Experiment, Setup
@@ -52,7 +53,7 @@ class TrajectoryConfig:
     direction: int = 1
 
     def __post_init__(self) -> None:
-        check_positive("trajectory.period_s", self.period_s)
+        check_range("trajectory.period_s", self.period_s, 0.0, 1e6, lo_open=True)
         check_positive("trajectory.diameter_m", self.diameter_m)
         for i, c in enumerate(self.center_m):
             check_finite(f"trajectory.center_m[{i}]", c)
@@ -107,10 +108,11 @@ class CircleConfig:
     robot: CircleRobotConfig = CircleRobotConfig()
 
     def __post_init__(self) -> None:
-        check_positive("duration_s", self.duration_s)
-        check_positive("physics_dt_s", self.physics_dt_s)
-        check_positive("control_dt_s", self.control_dt_s)
+        check_common(self.duration_s, self.seed, self.physics_dt_s, self.control_dt_s)
         check_choice("start", self.start, ("trajectory", "rest"))
+        if self.trajectory.period_s < 20 * self.control_dt_s:
+            raise ParameterError(f"trajectory.period_s = {self.trajectory.period_s!r} is not allowed: expected "
+                                 f">= 20 control periods (20 × control_dt_s = {20 * self.control_dt_s:g} s)")
         check_choice("encoder_velocity", self.encoder_velocity, ("difference", "true"))
 
 
@@ -140,7 +142,7 @@ class CircleExperiment(Experiment):
         circle = CartesianCircle(CartesianCircleParams(center_m=tr.center_m, diameter_m=tr.diameter_m,
                                                        period_s=tr.period_s, phase_rad=math.radians(tr.phase_deg),
                                                        direction=tr.direction))
-        self._check_path(model, circle)
+        self._check_path(model, circle, tr)
         desired = DesiredJointMotion(model, circle, cfg.control_dt_s)
         c = cfg.controller
         if c.law == "ctc":
@@ -163,19 +165,22 @@ class CircleExperiment(Experiment):
                                          "max_abs_torque_Nm", "max_path_error_m", "max_tracking_error_m"]})
 
     @staticmethod
-    def _check_path(model, circle: CartesianCircle, n: int = 72) -> None:
-        """Refuse a circle that leaves the workspace or passes near a singularity."""
+    def _check_path(model, circle: CartesianCircle, tr: TrajectoryConfig | None = None, n: int = 72) -> None:
+        """Refuse a circle that leaves the workspace or passes near a singularity (at ``n`` points)."""
+        key = "trajectory"
+        if tr is not None:
+            key = (f"trajectory.center_m = {list(tr.center_m)!r}, trajectory.diameter_m = {tr.diameter_m!r}")
         for k in range(n):
             p = circle.sample(k * circle.params.period_s / n)[0]
             try:
                 q = model.ik(p)
+                cond = float(np.linalg.cond(model.actuation_jacobian(q)))
             except (UnreachablePoint, SingularConfiguration) as exc:
-                raise ParameterError(f"trajectory: the circle reaches ({p[0]:.4f}, {p[1]:.4f}) m, which the "
-                                     f"five-bar cannot use: {exc}") from None
-            cond = np.linalg.cond(model.actuation_jacobian(q))
-            if cond > 1e3:
-                raise ParameterError(f"trajectory: the circle passes ({p[0]:.4f}, {p[1]:.4f}) m, too close "
-                                     f"to a singularity (cond(J⁻¹) = {cond:.3g} > 1e3)")
+                raise ParameterError(f"{key} is not allowed: the circle reaches ({p[0]:.4f}, {p[1]:.4f}) m, "
+                                     f"which the five-bar cannot use: {exc}") from None
+            if not math.isfinite(cond) or cond > 1e3:
+                raise ParameterError(f"{key} is not allowed: the circle passes ({p[0]:.4f}, {p[1]:.4f}) m, "
+                                     f"too close to a singularity (cond(J⁻¹) = {cond:.3g} > 1e3)")
 
     def _desired_path(self, cfg: CircleConfig, t: np.ndarray) -> np.ndarray:
         tr = cfg.trajectory

@@ -2,18 +2,135 @@
 
 Each table is a TOML table of the run's ``config.toml`` and a prefix of the
 ``--set`` keys: ``camera.fps``, ``controller.k3``, ``reference.amplitude_px``,
-``robot.friction``, ``faults.drop_prob`` ...
+``robot.friction``, ``faults.drop_prob`` ...  Every value is checked where it
+is defined, and the message names the dotted key, the value and what is
+allowed (CLI exit 2); relations between tables (a frame period that is not a
+multiple of ``physics_dt_s``, ...) are checked by the experiment's own
+configuration (:func:`check_timing`), and errors raised deeper in a builder
+are re-worded to the key the user set (:func:`config_keys`).
+
+Fault policies
+--------------
+What a run does when something goes wrong, and what it records (``events`` in
+``summary.json`` and ``events.csv``, columns ``t_s,kind,detail``):
+
+* **Invalid configuration** (a value out of range, an unknown key, a period
+  that is not a multiple of ``physics_dt_s``, a marker the tracker cannot see
+  at this scale, ...): refused before anything runs or is written; exit 2.
+* **Reference or trajectory outside the image, outside the workspace or near
+  a singularity** (``cond(S) > 1e3`` / ``cond(J⁻¹) > 1e3`` at any of its
+  points): refused at configure time; exit 2.
+* **Not certified** by the stability certificate: refused (``summary.json``
+  only, status ``refused``); exit 3 (``--uncertified`` runs it anyway).
+* **Marker lost** (occlusion, out of view, dropped frame, a blob too small /
+  too large / on the border, noise): the tracker reports the frame invalid,
+  never a guessed position; the controller follows
+  ``controller.invalid_policy`` — ``hold`` (last valid feature, lead filter
+  and integral frozen), ``decay`` (the Cartesian force decays as
+  ``exp(−t/controller.decay_tau_s)``, integral frozen) or ``stop`` (zero
+  torque) — and the run records ``marker_lost`` (detail: the tracker's
+  reason) and ``marker_found``; ``invalid_frames`` counts them.
+* **Lost for longer than** ``controller.lost_timeout_s`` (from the last valid
+  frame): :class:`~vsbase.errors.TrackingLost`; the run stops at that control
+  tick — no torque is commanded from then on — with status ``fault``, an
+  ``error`` event, the log up to the stop, and exit 4.
+* **Singularity reached at run time** (:class:`~vsbase.errors.SingularConfiguration`
+  from the model, or any other lab error the model raises mid-run, such as
+  joint angles no longer consistent with the closed chain) and **plant
+  divergence** (non-finite state or torque, a loop-closure gap above
+  ``max_loop_gap_m``: :class:`~vsbase.errors.SimulationDiverged`): the same
+  stop — ``error`` event, log kept, exit 4.
+* **Torque saturation**: torques are clipped at the actuator limit, the
+  ``saturated`` column and ``saturated_fraction`` count the ticks, events
+  ``saturation_start`` / ``saturation_end``; with ``controller.anti_windup``
+  the integral is frozen while saturated.  Not a fault: exit 0.
+* **Injected camera faults** (:class:`FaultConfig`, all off by default):
+  dropped frames, one occlusion window, salt-and-pepper pixels and latency
+  jitter go through the same paths as real ones (invalid frames, events).
+  The certificate checks the nominal latency only; a note says so when
+  jitter is on.  ``--video`` with ``camera.render = false`` writes no video
+  (a note says so) rather than an empty one.
+* **Recorded video** (``vservo replay``): a missing, empty, truncated or
+  undecodable file, a folder without images, a sidecar whose timestamps
+  repeat or go backwards, frame numbers that repeat or go backwards in a
+  folder, frames that change size: FrameSourceError naming the path; exit 2.
+  A frame the tracker cannot use is written to ``features.csv`` with
+  ``valid = 0`` and its reason.
 """
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
+from typing import Iterator, Mapping
 
 from vsbase.errors import ParameterError
-from vsbase.params import (check_choice, check_finite, check_int, check_nonnegative, check_positive,
-                           check_range)
+from vsbase.params import (check_choice, check_finite, check_int, check_multiple, check_nonnegative,
+                           check_positive, check_range)
 from vservo.filters import METHODS
 from vservo.ibvs import POLICIES
+
+#: longest run [s] (the log is preallocated: 1 h at 1 kHz is about 1 GB)
+MAX_DURATION_S = 3600.0
+#: largest seed (numpy accepts any non-negative integer; this keeps config.toml portable)
+MAX_SEED = 2**63 - 1
+
+
+def check_common(duration_s: float, seed: int, physics_dt_s: float, control_dt_s: float) -> None:
+    """Top-level keys every experiment has: ``duration_s``, ``seed``, ``physics_dt_s``, ``control_dt_s``."""
+    check_range("duration_s", duration_s, 0.0, MAX_DURATION_S, lo_open=True)
+    check_int("seed", seed, 0, MAX_SEED)
+    check_range("physics_dt_s", physics_dt_s, 0.0, 0.01, lo_open=True)
+    check_range("control_dt_s", control_dt_s, 0.0, 1.0, lo_open=True)
+    check_multiple("control_dt_s", control_dt_s, physics_dt_s)
+    check_multiple("duration_s", duration_s, physics_dt_s)
+
+
+def _nearby_fps(fps: float, physics_dt_s: float) -> str:
+    k = max(1, round(1.0 / (fps * physics_dt_s)))
+    options = [1.0 / (j * physics_dt_s) for j in (k - 1, k, k + 1) if j >= 1]
+    return ", ".join(f"{f:.12g}" for f in options)
+
+
+def check_timing(physics_dt_s: float, camera: "CameraConfig", faults: "FaultConfig | None" = None) -> None:
+    """Camera periods against the physics tick (DESIGN.md §1), with the dotted keys the user sets."""
+    period = 1.0 / camera.fps
+    n = period / physics_dt_s
+    if round(n) < 1 or abs(n - round(n)) > 1e-9 * max(1.0, n):
+        raise ParameterError(
+            f"camera.fps = {camera.fps!r} is not allowed: the frame period 1/fps = {period:.6g} s must be a "
+            f"positive integer multiple of physics_dt_s = {physics_dt_s!r} s (it is {n:.6g} times it); "
+            f"nearby allowed values: {_nearby_fps(camera.fps, physics_dt_s)}")
+    if camera.exposure_s > 0.0:
+        check_multiple("camera.exposure_s", camera.exposure_s, physics_dt_s)
+    if faults is not None and faults.latency_jitter_s > 0.0:
+        check_multiple("faults.latency_jitter_s", faults.latency_jitter_s, physics_dt_s)
+
+
+@contextlib.contextmanager
+def config_keys(names: Mapping[str, str], context: str = "") -> Iterator[None]:
+    """Re-word a ParameterError raised deep in a builder so that it names the user's dotted key.
+
+    ``names`` maps the builder's bare names (``"exposure_s"``, ``"camera frame
+    period (1/fps)"``) to the configuration keys; a message starting with one
+    of them gets the key instead, any other message the prefix ``context``.
+    """
+    try:
+        yield
+    except ParameterError as exc:
+        msg = str(exc)
+        for bare, dotted in names.items():
+            if msg.startswith(bare + " ") or msg.startswith(bare + "["):
+                msg = dotted + msg[len(bare):]
+                break
+        else:
+            if context and not msg.startswith(context):
+                msg = f"{context}: {msg}"
+        try:
+            new = type(exc)(msg)
+        except Exception:  # noqa: BLE001 - an exotic subclass: keep the class, plain ParameterError
+            new = ParameterError(msg)
+        raise new from None
 
 
 @dataclass(frozen=True)
@@ -73,8 +190,9 @@ class CameraConfig:
         check_int("camera.latency_frames", self.latency_frames, 0, 100)
         check_nonnegative("camera.exposure_s", self.exposure_s)
         if self.exposure_s > 1.0 / self.fps + 1e-12:
-            raise ParameterError(f"camera.exposure_s = {self.exposure_s!r} is not allowed: it must not "
-                                 f"exceed the frame period 1/fps = {1.0 / self.fps:g} s")
+            raise ParameterError(f"camera.exposure_s = {self.exposure_s!r} is not allowed with camera.fps = "
+                                 f"{self.fps!r}: it must not exceed the frame period 1/fps = {1.0 / self.fps:g} s "
+                                 "(lower camera.exposure_s or camera.fps)")
         check_positive("camera.scale_px_per_m", self.scale_px_per_m)
         check_positive("camera.height_m", self.height_m)
         check_range("camera.rotation_deg", self.rotation_deg, -360.0, 360.0)
@@ -95,6 +213,9 @@ class IBVSConfig:
     """IBVS-PID gains and options (seed 001's gains by default; units in :mod:`vservo.ibvs`).
 
     ``integral = false`` (or ``k3 = 0``) removes the integral action.
+    ``invalid_policy`` (``hold``, ``decay``, ``stop``), ``decay_tau_s`` [s] and
+    ``lost_timeout_s`` [s]: what the law does without a valid measurement (the
+    module's fault policies).
     """
 
     a: float = 150.0
@@ -106,6 +227,7 @@ class IBVSConfig:
     gravity_compensation: bool = False
     invalid_policy: str = "hold"
     lost_timeout_s: float = 0.5
+    decay_tau_s: float = 0.05
     discretization: str = "zoh_mean"
 
     def __post_init__(self) -> None:
@@ -113,7 +235,8 @@ class IBVSConfig:
             check_positive(f"controller.{name}", getattr(self, name))
         check_nonnegative("controller.k3", self.k3)
         check_choice("controller.invalid_policy", self.invalid_policy, POLICIES)
-        check_positive("controller.lost_timeout_s", self.lost_timeout_s)
+        check_range("controller.lost_timeout_s", self.lost_timeout_s, 0.0, MAX_DURATION_S, lo_open=True)
+        check_range("controller.decay_tau_s", self.decay_tau_s, 0.0, MAX_DURATION_S, lo_open=True)
         check_choice("controller.discretization", self.discretization, METHODS)
 
 
@@ -163,31 +286,40 @@ class RobotConfig:
 
 @dataclass(frozen=True)
 class FaultConfig:
-    """Camera faults injected on purpose (all off by default).
+    """Camera faults injected on purpose (all off by default; see the module's fault policies).
 
     Attributes
     ----------
     drop_prob : float
-        Probability that a frame is lost.
+        Probability in [0, 1) that a frame is lost (invalid, reason "dropped frame").
     occlusion_start_s, occlusion_duration_s : float
-        One occlusion window [s] in which the marker is hidden (duration 0: none).
+        One occlusion window [s]: the marker is hidden in the frames captured at
+        ``start <= t < start + duration`` (duration 0: none).
     salt_pepper : float
-        Fraction of pixels forced to black or white in every frame.
+        Fraction in [0, 0.5] of pixels forced to black or white in every rendered frame.
+    latency_jitter_s : float
+        Extra capture-to-controller delay [s] per frame, uniform over whole
+        physics ticks in ``[0, latency_jitter_s]`` (a multiple of
+        ``physics_dt_s``); frames still arrive in capture order.
     """
 
     drop_prob: float = 0.0
     occlusion_start_s: float = 0.0
     occlusion_duration_s: float = 0.0
     salt_pepper: float = 0.0
+    latency_jitter_s: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("faults.drop_prob", self.drop_prob, 0.0, 1.0, hi_open=True)
-        check_nonnegative("faults.occlusion_start_s", self.occlusion_start_s)
-        check_nonnegative("faults.occlusion_duration_s", self.occlusion_duration_s)
+        check_range("faults.occlusion_start_s", self.occlusion_start_s, 0.0, MAX_DURATION_S)
+        check_range("faults.occlusion_duration_s", self.occlusion_duration_s, 0.0, MAX_DURATION_S)
         check_range("faults.salt_pepper", self.salt_pepper, 0.0, 0.5)
+        check_range("faults.latency_jitter_s", self.latency_jitter_s, 0.0, 1.0)
 
     @property
     def occlusions_s(self) -> tuple[tuple[float, float], ...]:
         if self.occlusion_duration_s <= 0.0:
             return ()
-        return ((self.occlusion_start_s, self.occlusion_start_s + self.occlusion_duration_s),)
+        # rounded so that 0.2 + 0.1 ends the window at 0.3, not 0.30000000000000004 (a frame later)
+        end = round(self.occlusion_start_s + self.occlusion_duration_s, 12)
+        return ((self.occlusion_start_s, end),)

@@ -31,7 +31,7 @@ from vservo.experiment import Experiment
 from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
 from vservo.references import SquareWaveParams, SquareWaveReference
 from vservo.runlog import RunLog
-from vservo.session import write_json
+from vservo.session import prepare_out_dir, write_json
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,9 @@ class TrackerConfig:
         check_int("tracker.threshold", self.threshold, 1, 254)
         check_positive("tracker.min_area_px", self.min_area_px)
         check_positive("tracker.max_area_px", self.max_area_px)
+        if self.max_area_px < self.min_area_px:
+            raise ParameterError(f"tracker.max_area_px = {self.max_area_px!r} is not allowed: expected >= "
+                                 f"tracker.min_area_px = {self.min_area_px!r}")
         check_int("tracker.roi_half_px", self.roi_half_px, 2, 4096)
 
 
@@ -72,7 +75,7 @@ class ReplayControllerConfig:
         for name in ("a", "k1", "k2"):
             check_positive(f"controller.{name}", getattr(self, name))
         check_nonnegative("controller.k3", self.k3)
-        check_positive("controller.control_dt_s", self.control_dt_s)
+        check_range("controller.control_dt_s", self.control_dt_s, 0.0, 1.0, lo_open=True)
         check_range("controller.rotation_deg", self.rotation_deg, -360.0, 360.0)
         check_choice("controller.handedness", self.handedness, (1, -1))
 
@@ -89,7 +92,7 @@ class ReplayConfig:
 
     def __post_init__(self) -> None:
         if self.fps is not None:
-            check_positive("fps", self.fps)
+            check_range("fps", self.fps, 0.0, 1e5, lo_open=True)
 
 
 class ReplayExperiment(Experiment):
@@ -107,6 +110,9 @@ class ReplayExperiment(Experiment):
         """Track the source, run the controller open loop, write the results; returns the summary."""
         if not cfg.source:
             raise ParameterError("source = '' is not allowed: give a video file or an image folder")
+        out = Path(out_dir)
+        if out.exists() and not out.is_dir():  # before the (possibly long) tracking
+            prepare_out_dir(out)
         t = cfg.tracker
         tracker = Tracker(TrackerParams(polarity=t.polarity, threshold_mode=t.threshold_mode,
                                         threshold=t.threshold, min_area_px=t.min_area_px,
@@ -117,8 +123,7 @@ class ReplayExperiment(Experiment):
             size, truth = src.frame_size, src.truth
         finally:
             src.close()
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
+        out = prepare_out_dir(out)
         write_features_csv(out / "features.csv", table)
         summary = {"experiment": "replay", "source": str(cfg.source), **table.summary,
                    "headline": ["frames", "valid", "invalid", "fps", "track_fps", "decode_fps"]}

@@ -16,16 +16,27 @@ import numpy as np
 
 import robots
 from experiments import plots
-from experiments.config import CameraConfig, FaultConfig, IBVSConfig, RobotConfig, SquareReferenceConfig
+from camera import TrackerParams
+from experiments.config import (CameraConfig, FaultConfig, IBVSConfig, RobotConfig, SquareReferenceConfig,
+                                check_common, check_timing, config_keys)
 from experiments.metrics import square_metrics
 from experiments.scene import CameraVideo, SceneSensor, estimate_of, make_camera, make_sensor
 from vsbase.errors import ParameterError, UnreachablePoint, SingularConfiguration
-from vsbase.params import check_positive
 from vservo.certificate import certify
 from vservo.experiment import Experiment, Setup
 from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
 from vservo.loop import LoopOptions, RunResult
 from vservo.references import SquareWaveParams, SquareWaveReference
+from vservo.timing import Schedule
+
+#: the runner's and the camera's bare names → the configuration keys that set them
+_KEYS = {"camera frame period (1/fps)": "camera.fps (frame period 1/fps)",
+         "frame_period_s": "camera.fps (frame period 1/fps)",
+         "exposure_s": "camera.exposure_s", "latency_s": "camera.latency_frames (latency_s)",
+         "latency_jitter_s": "faults.latency_jitter_s", "blur_samples": "camera.blur_samples",
+         "drop_prob": "faults.drop_prob", "salt_pepper": "faults.salt_pepper",
+         "occlusions_s": "faults.occlusion_start_s/occlusion_duration_s",
+         "noise_sigma": "camera.noise_std", "marker_radius_m": "camera.marker_radius_m"}
 
 
 @dataclass(frozen=True)
@@ -43,9 +54,8 @@ class SquareConfig:
     faults: FaultConfig = FaultConfig()
 
     def __post_init__(self) -> None:
-        check_positive("duration_s", self.duration_s)
-        check_positive("physics_dt_s", self.physics_dt_s)
-        check_positive("control_dt_s", self.control_dt_s)
+        check_common(self.duration_s, self.seed, self.physics_dt_s, self.control_dt_s)
+        check_timing(self.physics_dt_s, self.camera, self.faults)
 
 
 @dataclass(frozen=True)
@@ -71,27 +81,50 @@ def _region(planar, center_px, half_px: float, n: int = 5) -> tuple[np.ndarray, 
     return img, planar.to_world(img)
 
 
-def check_reference(model, cam_cfg: CameraConfig, img_pts: np.ndarray, world_pts: np.ndarray) -> None:
+def check_reference(model, cam_cfg: CameraConfig, img_pts: np.ndarray, world_pts: np.ndarray,
+                    amplitude_px: float | None = None) -> None:
     """Refuse a reference that leaves the image or the robot's well-conditioned workspace."""
     margin = 2.0
     w, h = cam_cfg.width_px, cam_cfg.height_px
+    key = "reference.amplitude_px" + ("" if amplitude_px is None else f" = {amplitude_px!r}")
     for (u, v) in img_pts:
         if not (margin <= u <= w - 1 - margin and margin <= v <= h - 1 - margin):
             raise ParameterError(
-                f"reference.amplitude_px: the reference reaches (u, v) = ({u:.1f}, {v:.1f}) px, outside "
-                f"the {w}×{h} image (keep it {margin:g} px inside)")
+                f"{key} is not allowed: the reference (± 2 px) reaches (u, v) = ({u:.1f}, {v:.1f}) px, "
+                f"outside the {w}×{h} image of camera.width_px × camera.height_px (keep it {margin:g} px "
+                "inside)")
+    scale = f"camera.scale_px_per_m = {cam_cfg.scale_px_per_m!r}"
     for p in world_pts:
         try:
             q = model.ik(p)
             q = q[0] if isinstance(q, tuple) else q
             S = model.actuation_jacobian(q)
         except (UnreachablePoint, SingularConfiguration) as exc:
-            raise ParameterError(f"reference: the point ({p[0]:.4f}, {p[1]:.4f}) m it asks for is not "
-                                 f"usable: {exc}") from None
-        smin = float(np.linalg.svd(S, compute_uv=False)[-1])
-        if not math.isfinite(smin) or np.linalg.cond(S) > 1e3:
-            raise ParameterError(f"reference: the point ({p[0]:.4f}, {p[1]:.4f}) m is too close to a "
-                                 f"singularity (cond(S) = {np.linalg.cond(S):.3g} > 1e3)")
+            raise ParameterError(f"{key} is not allowed with {scale}: the reference asks for the point "
+                                 f"({p[0]:.4f}, {p[1]:.4f}) m, which the {model.name} cannot use: {exc}") from None
+        cond = float(np.linalg.cond(S))
+        if not math.isfinite(cond) or cond > 1e3:
+            raise ParameterError(f"{key} is not allowed with {scale}: the reference asks for the point "
+                                 f"({p[0]:.4f}, {p[1]:.4f}) m, too close to a singularity of the "
+                                 f"{model.name} (cond(S) = {cond:.3g} > 1e3)")
+
+
+def check_marker(cam_cfg: CameraConfig, h_px_per_m: float, tracker: TrackerParams = TrackerParams()) -> None:
+    """Refuse a marker the tracker would reject in every frame (too few or too many pixels)."""
+    if not cam_cfg.render:
+        return
+    r_px = cam_cfg.marker_radius_m * h_px_per_m
+    area = math.pi * r_px ** 2
+    lo = math.sqrt(tracker.min_area_px / math.pi) / h_px_per_m
+    hi = math.sqrt(tracker.max_area_px / math.pi) / h_px_per_m
+    limit = min(cam_cfg.width_px, cam_cfg.height_px) / 4.0 / h_px_per_m
+    hi = min(hi, limit)
+    if not (lo <= cam_cfg.marker_radius_m <= hi):
+        raise ParameterError(
+            f"camera.marker_radius_m = {cam_cfg.marker_radius_m!r} is not allowed with camera.scale_px_per_m = "
+            f"{cam_cfg.scale_px_per_m!r}: the marker would be {r_px:.3g} px in radius ({area:.3g} px²), which "
+            f"the tracker cannot use (blobs of {tracker.min_area_px:g}–{tracker.max_area_px:g} px², at most a "
+            f"quarter of the image wide); expected a radius in [{lo:.3g}, {hi:.3g}] m")
 
 
 class SquareExperiment(Experiment):
@@ -109,7 +142,8 @@ class SquareExperiment(Experiment):
         q0 = model.home()
         plant = model.plant(physics_dt_s=cfg.physics_dt_s,
                             disturbance_N=cfg.robot.disturbance_N if cfg.robot.disturbance else (0.0, 0.0))
-        cam = make_camera(cfg.camera, p0)
+        with config_keys(_KEYS, "camera"):
+            cam = make_camera(cfg.camera, p0)
         true_planar = cam.planar()
         est = estimate_of(true_planar, cfg.camera)
         c = cfg.controller
@@ -117,24 +151,40 @@ class SquareExperiment(Experiment):
         r = cfg.reference
         center = np.asarray(true_planar.c_px)
         img_pts, world_pts = _region(true_planar, center, r.amplitude_px + 2.0)
-        check_reference(model, cfg.camera, img_pts, world_pts)
+        check_reference(model, cfg.camera, img_pts, world_pts, r.amplitude_px)
+        check_marker(cfg.camera, true_planar.h_px_per_m)
         frame_period = 1.0 / cfg.camera.fps
-        cert = certify(gains, model, world_pts, true_planar, est, frame_period_s=frame_period,
-                       latency_s=cfg.camera.latency_s + 0.5 * cfg.camera.exposure_s,
-                       control_dt_s=cfg.control_dt_s, discretization=c.discretization,
-                       gravity_compensation=c.gravity_compensation)
+        with config_keys(_KEYS):  # the runner's schedule, checked now rather than after the files are opened
+            Schedule(cfg.physics_dt_s, cfg.control_dt_s, cfg.duration_s, frame_period, cfg.camera.exposure_s,
+                     cfg.camera.latency_s, cfg.camera.blur_samples)
+        timing = (f"camera.fps = {cfg.camera.fps!r}, camera.latency_frames = {cfg.camera.latency_frames!r}, "
+                  f"control_dt_s = {cfg.control_dt_s!r}")
+        with config_keys({}, f"{timing}: the stability certificate cannot analyse this timing"):
+            cert = certify(gains, model, world_pts, true_planar, est, frame_period_s=frame_period,
+                           latency_s=cfg.camera.latency_s + 0.5 * cfg.camera.exposure_s,
+                           control_dt_s=cfg.control_dt_s, discretization=c.discretization,
+                           gravity_compensation=c.gravity_compensation)
         ref = SquareWaveReference(SquareWaveParams(
             center_px=(float(center[0]), float(center[1])), amplitude_px=(r.amplitude_px, r.amplitude_px),
             frequency_hz=(r.frequency_hz, r.frequency_hz), phase_rad=(0.0, math.radians(r.phase_v_deg)),
             prefilter_rad_s=r.prefilter_rad_s), dt_s=cfg.control_dt_s)
         options = IBVSPIDOptions(discretization=c.discretization, invalid_policy=c.invalid_policy,
-                                 lost_timeout_s=c.lost_timeout_s, anti_windup=c.anti_windup,
+                                 lost_timeout_s=c.lost_timeout_s, decay_tau_s=c.decay_tau_s,
+                                 anti_windup=c.anti_windup,
                                  tau_max_Nm=tuple(float(t) for t in plant.tau_max_Nm),
                                  gravity_compensation=c.gravity_compensation)
         ctrl = IBVSPID(gains, model, est, ref, control_dt_s=cfg.control_dt_s, frame_period_s=frame_period,
                        options=options, true_camera=true_planar)
-        sensor = make_sensor(cam, cfg.camera, cfg.faults)
+        with config_keys(_KEYS, "camera/faults"):
+            sensor = make_sensor(cam, cfg.camera, cfg.faults)
         notes = []
+        f = cfg.faults
+        if f.latency_jitter_s > 0.0:
+            notes.append(f"faults.latency_jitter_s = {f.latency_jitter_s:g} s: the certificate checks the nominal "
+                         f"latency ({cfg.camera.latency_s:g} s) only, not the jittered one")
+        if f.occlusion_duration_s > 0.0 and f.occlusion_start_s >= cfg.duration_s:
+            notes.append(f"faults.occlusion_start_s = {f.occlusion_start_s:g} s is after the end of the run "
+                         f"(duration_s = {cfg.duration_s:g} s): no occlusion happens")
         if gains.k3 > 0:
             notes.append(f"integral time constant k1/k3 = {gains.k1 / gains.k3:.3g} s: over a "
                          f"{cfg.duration_s:g} s run the integral action removes only a fraction of a "
@@ -144,9 +194,10 @@ class SquareExperiment(Experiment):
             return CameraVideo(out_dir, sensor, lambda: tuple(ctrl.log_values()[:2]))
 
         return Setup(plant=plant, controller=ctrl, sensor=SceneSensor(sensor, plant, cfg.camera.draw_links),
-                     options=LoopOptions(duration_s=cfg.duration_s, control_dt_s=cfg.control_dt_s),
+                     options=LoopOptions(duration_s=cfg.duration_s, control_dt_s=cfg.control_dt_s,
+                                         latency_jitter_s=f.latency_jitter_s),
                      seed=cfg.seed, robot=model.name, controller_name="ibvs_pid", q0=q0,
-                     certificate=cert, notes=notes, video=video,
+                     certificate=cert, notes=notes, video=video if cfg.camera.render else None,
                      extra={"camera_planar": {"h_px_per_m": true_planar.h_px_per_m,
                                               "theta_deg": math.degrees(true_planar.theta_rad),
                                               "handedness": true_planar.handedness,

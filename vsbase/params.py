@@ -31,11 +31,28 @@ def _is_real(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
+def _as_float(value: Any) -> float | None:
+    """``float(value)`` for a real number (not a bool), None otherwise (or if it overflows)."""
+    if not _is_real(value):
+        return None
+    try:
+        return float(value)
+    except (OverflowError, ValueError, TypeError):
+        return None
+
+
+def _short(value: Any, limit: int = 80) -> str:
+    """``repr(value)``, shortened for messages."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def check_finite(name: str, value: Any) -> float:
     """Return ``value`` as float, or raise ParameterError if it is not a finite real."""
-    if not _is_real(value) or not math.isfinite(float(value)):
-        raise ParameterError(f"{name} = {value!r} is not allowed: expected a finite number")
-    return float(value)
+    v = _as_float(value)
+    if v is None or not math.isfinite(v):
+        raise ParameterError(f"{name} = {_short(value)} is not allowed: expected a finite number")
+    return v
 
 
 def check_positive(name: str, value: Any) -> float:
@@ -91,7 +108,7 @@ def check_multiple(name: str, period: float, base: float, base_name: str = "phys
                    rel_tol: float = 1e-9) -> int:
     """Return ``period / base`` as an integer, or refuse a period that is not a multiple of ``base``."""
     n = period / base
-    k = round(n)
+    k = round(n) if math.isfinite(n) else 0
     if k < 1 or abs(n - k) > rel_tol * max(1.0, n):
         raise ParameterError(
             f"{name} = {period!r} s is not allowed: it must be a positive integer multiple of "
@@ -110,11 +127,26 @@ def _is_dataclass_type(tp: Any) -> bool:
     return isinstance(tp, type) and dataclasses.is_dataclass(tp)
 
 
-def _unknown_key(key: str, valid: typing.Iterable[str]) -> ParameterError:
+def _unknown_key(key: Any, valid: typing.Iterable[str]) -> ParameterError:
+    """The error for an unknown (dotted) key: the closest valid key, then the valid keys of its table."""
+    key = str(key)
     valid = sorted(valid)
+    tables = sorted({k.rsplit(".", 1)[0] for k in valid if "." in k})
+    if key in tables:  # a table given a value: ``--set camera=5``
+        inside = [k for k in valid if k.startswith(key + ".")]
+        return ParameterError(f"{key!r} is a table, not a value: set one of its keys ({', '.join(inside)})")
     close = difflib.get_close_matches(key, valid, n=1, cutoff=0.5)
+    if not close:  # a misspelt table name: compare the last part within every table
+        last = key.rsplit(".", 1)[-1]
+        by_leaf = {k.rsplit(".", 1)[-1]: k for k in valid}
+        leaf = difflib.get_close_matches(last, list(by_leaf), n=1, cutoff=0.8)
+        close = [by_leaf[leaf[0]]] if leaf else []
     hint = f"; did you mean {close[0]!r}?" if close else ""
-    return ParameterError(f"unknown key {key!r}{hint} (valid keys: {', '.join(valid)})")
+    table = key.rsplit(".", 1)[0] if "." in key else ""
+    same = [k for k in valid if table and k.startswith(table + ".")]
+    listed = same or valid
+    where = f"valid keys in [{table}]" if same else "valid keys"
+    return ParameterError(f"unknown key {key!r}{hint} ({where}: {', '.join(listed)})")
 
 
 def _coerce(name: str, value: Any, tp: Any) -> Any:
@@ -143,11 +175,12 @@ def _coerce(name: str, value: Any, tp: Any) -> Any:
             text = value.strip().strip("[]()")
             value = [v.strip() for v in text.split(",") if v.strip()] if text else []
         if not isinstance(value, (list, tuple)):
-            raise ParameterError(f"{name} = {value!r} is not allowed: expected a list")
+            raise ParameterError(f"{name} = {_short(value)} is not allowed: expected a list")
         if origin is tuple and args and args[-1] is not Ellipsis:
             if len(value) != len(args):
                 raise ParameterError(
-                    f"{name} = {value!r} is not allowed: expected {len(args)} values")
+                    f"{name} = {_short(value)} is not allowed: expected {len(args)} values, "
+                    f"got {len(value)}")
             return tuple(_coerce(f"{name}[{i}]", v, a) for i, (v, a) in enumerate(zip(value, args)))
         elem = args[0] if args else Any
         out = [_coerce(f"{name}[{i}]", v, elem) for i, v in enumerate(value)]
@@ -161,13 +194,13 @@ def _coerce(name: str, value: Any, tp: Any) -> Any:
             return False
         if isinstance(value, numbers.Integral) and value in (0, 1):
             return bool(value)
-        raise ParameterError(f"{name} = {value!r} is not allowed: expected true or false")
+        raise ParameterError(f"{name} = {_short(value)} is not allowed: expected true or false")
     if tp is int:
         if isinstance(value, str):
             try:
                 value = int(value.strip())
             except ValueError:
-                raise ParameterError(f"{name} = {value!r} is not allowed: expected an integer") from None
+                raise ParameterError(f"{name} = {_short(value)} is not allowed: expected an integer") from None
         if isinstance(value, float) and value.is_integer():
             value = int(value)
         return check_int(name, value)
@@ -177,12 +210,13 @@ def _coerce(name: str, value: Any, tp: Any) -> Any:
                 value = float(value.strip())
             except ValueError:
                 raise ParameterError(f"{name} = {value!r} is not allowed: expected a number") from None
-        if isinstance(value, bool) or not _is_real(value):
-            raise ParameterError(f"{name} = {value!r} is not allowed: expected a number")
-        return float(value)
+        v = None if isinstance(value, bool) else _as_float(value)
+        if v is None:
+            raise ParameterError(f"{name} = {_short(value)} is not allowed: expected a number")
+        return v
     if tp is str:
         if not isinstance(value, str):
-            raise ParameterError(f"{name} = {value!r} is not allowed: expected a string")
+            raise ParameterError(f"{name} = {_short(value)} is not allowed: expected a string")
         return value
     return value
 
@@ -195,13 +229,13 @@ def from_mapping(cls: type, mapping: Mapping[str, Any], *, base: Any = None, pre
     naming the dotted key and suggesting the closest valid one.
     """
     if not isinstance(mapping, Mapping):
-        raise ParameterError(f"{prefix.rstrip('.') or 'configuration'} = {mapping!r} is not allowed: "
+        raise ParameterError(f"{prefix.rstrip('.') or 'configuration'} = {_short(mapping)} is not allowed: "
                              "expected a table")
     hints = _field_types(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     for key in mapping:
-        if key not in fields:
-            raise _unknown_key(prefix + key, (prefix + k for k in fields))
+        if not isinstance(key, str) or key not in fields:
+            raise _unknown_key(prefix + str(key), [prefix + k for k in valid_keys(cls)])
     kwargs: dict[str, Any] = {}
     for name, f in fields.items():
         tp = hints[name]
@@ -276,7 +310,7 @@ def override(obj: Any, assignments: Mapping[str, Any]) -> Any:
     nested: dict[str, Any] = {}
     leaves = set(valid_keys(type(obj)))
     for key, value in assignments.items():
-        if key not in leaves:
+        if not isinstance(key, str) or key not in leaves:
             raise _unknown_key(key, leaves)
         node = nested
         parts = key.split(".")
@@ -289,13 +323,20 @@ def override(obj: Any, assignments: Mapping[str, Any]) -> Any:
 def load_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML file, with errors naming the file."""
     p = Path(path)
+    if not p.exists():
+        raise ParameterError(f"config file {str(p)!r} does not exist")
     if not p.is_file():
-        raise ParameterError(f"config file {str(p)!r} does not exist or is not a file")
+        raise ParameterError(f"config file {str(p)!r} is not a file (a directory?): give a .toml file")
     try:
         with p.open("rb") as fh:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"config file {str(p)!r} is not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"config file {str(p)!r} is not valid TOML: it is not UTF-8 text "
+                             f"({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise ParameterError(f"config file {str(p)!r} cannot be read: {exc.strerror or exc}") from None
 
 
 def _toml_value(value: Any) -> str:

@@ -1,8 +1,10 @@
 """The ``vservo`` command line.
 
 Exit codes: 0 success; 2 invalid input (the message names the key or file,
-the value and what is allowed); 3 refused by the stability certificate; 4
-run-time fault (diverged, tracking lost past the policy's limit).
+the value and what is allowed; also a file that cannot be read or written);
+3 refused by the stability certificate; 4 run-time fault (diverged, tracking
+lost past the policy's limit, a singularity reached).  The fault policies are
+listed in :mod:`experiments.config`.
 """
 
 from __future__ import annotations
@@ -149,7 +151,7 @@ def _cmd_check(args) -> int:
 
 def _cmd_replay(args) -> int:
     exp = registry.get("replay")
-    sets = list(args.sets) + [f"source={args.source}"] + ([f"fps={args.fps}"] if args.fps else [])
+    sets = list(args.sets) + [f"source={args.source}"] + ([f"fps={args.fps!r}"] if args.fps is not None else [])
     cfg = exp.resolve_config(args.config, sets)
     out = Path(args.out) if args.out else default_out_dir("replay")
     summary = exp.replay(cfg, out)
@@ -201,6 +203,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except VServoError as exc:
         print(f"vservo: run-time fault: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_FAULT
+    except OSError as exc:  # a file we were told to read or write: name it, no traceback
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"vservo: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_INVALID
     except KeyboardInterrupt:
         print("vservo: interrupted", file=sys.stderr)
         return 130

@@ -74,11 +74,19 @@ class Experiment(abc.ABC):
 
     def resolve_config(self, config_file: str | Path | None = None,
                        assignments: list[str] | tuple[str, ...] = ()) -> Any:
-        """Defaults, then the TOML file, then ``--set key=value`` items (validated at each step)."""
+        """Defaults, then the TOML file, then ``--set key=value`` items (validated at each step).
+
+        Errors are ParameterError naming the dotted key (and the file, for the
+        TOML file's values), with the closest valid key for an unknown one.
+        """
         cfg = self.default_config()
         if config_file is not None:
-            cfg = from_mapping(self.config_cls, load_toml(config_file), base=cfg)
-        sets = dict(parse_assignment(a) for a in assignments)
+            table = load_toml(config_file)
+            try:
+                cfg = from_mapping(self.config_cls, table, base=cfg)
+            except ParameterError as exc:
+                raise type(exc)(f"config file {str(config_file)!r}: {exc}") from None
+        sets = dict(parse_assignment(a) for a in assignments)  # a key given twice: the last wins
         return self.finalize(override(cfg, sets) if sets else cfg)
 
     def finalize(self, cfg: Any) -> Any:

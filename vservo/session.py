@@ -4,7 +4,10 @@ The run directory holds ``config.toml`` (fully resolved), ``summary.json``
 (status, metrics, the certificate), ``log.csv`` (one row per control tick),
 ``events.csv``, the figures and, with ``--video``, ``camera.mp4``.  Whatever
 happens midway, the log up to the failure and a summary recording the error
-are written.
+are written (the fault policies: :mod:`experiments.config`).  ``status`` is
+``ok``, ``fault`` (a run-time fault: exit 4), ``refused`` (the certificate:
+exit 3) or ``invalid`` (refused by the runner before the first tick: exit 2);
+``events`` lists every event and ``event_counts`` counts them by kind.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from vsbase.errors import VServoError
+from vsbase.errors import ParameterError, VServoError
 from vsbase.params import dump_toml, to_mapping
 from vservo.experiment import Experiment, Setup
 from vservo.loop import RunResult, run_loop
@@ -47,6 +50,26 @@ def default_out_dir(name: str, root: str | Path = "runs") -> Path:
         out = Path(root) / f"{name}-{stamp}-{k}"
         k += 1
     return out
+
+
+def prepare_out_dir(out_dir: str | Path, what: str = "--out") -> Path:
+    """Create the results directory, or raise ParameterError naming it (a file there, no permission...)."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"{what} {str(out)!r} is not allowed: it exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"{what} {str(out)!r} cannot be created: {exc.strerror or exc}") from None
+    return out
+
+
+def event_counts(events: list[dict]) -> dict[str, int]:
+    """How many events of each kind (``marker_lost``, ``saturation_start``, ``error`` ...)."""
+    counts: dict[str, int] = {}
+    for e in events:
+        counts[e["kind"]] = counts.get(e["kind"], 0) + 1
+    return counts
 
 
 def _jsonable(value: Any) -> Any:
@@ -89,8 +112,7 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
     log and the summary are written.
     """
     setup: Setup = exp.build(cfg)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_out_dir(out_dir)
     (out / "config.toml").write_text(dump_toml(
         to_mapping(cfg), header=f"vservo run {exp.name}: fully resolved configuration"))
     cert = setup.certificate
@@ -102,7 +124,10 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
         "certificate": None if cert is None else cert.to_dict(),
         "notes": list(setup.notes), **setup.extra,
     }
-    for note in setup.notes:
+    if video and setup.video is None:
+        summary["notes"].append("--video: no camera video is written (this run renders no camera images: "
+                                "no camera, or camera.render = false)")
+    for note in summary["notes"]:
         echo(f"note: {note}")
     if cert is not None and not cert.certified and not uncertified:
         summary.update(status="refused", error="the stability certificate refuses this configuration")
@@ -113,8 +138,15 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
 
     sink = setup.video(out) if (video and setup.video is not None) else None
     rng = np.random.default_rng(setup.seed)
-    result = run_loop(setup.plant, setup.controller, setup.sensor, setup.options, rng,
-                      q0=setup.q0, qd0=setup.qd0, frame_sink=sink, label=exp.name)
+    try:
+        result = run_loop(setup.plant, setup.controller, setup.sensor, setup.options, rng,
+                          q0=setup.q0, qd0=setup.qd0, frame_sink=sink, label=exp.name)
+    except ParameterError as exc:  # refused by the runner before the first tick
+        if sink is not None:
+            sink.close()
+        summary.update(status="invalid", error=f"{type(exc).__name__}: {exc}")
+        write_json(out / "summary.json", summary)
+        raise
     err = result.error
     summary.update(
         status="ok" if err is None else "fault",
@@ -124,7 +156,7 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
         control_ticks=result.control_ticks, frames=result.frames,
         invalid_frames=result.invalid_frames,
         saturated_fraction=result.saturated_ticks / max(result.control_ticks, 1),
-        events=result.events)
+        event_counts=event_counts(result.events), events=result.events)
     t_post = time.perf_counter()
     try:
         result.log.to_csv(out / "log.csv")
