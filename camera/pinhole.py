@@ -37,6 +37,8 @@ from vsbase.planar import PlanarCamera
 
 __all__ = ["PinholeCamera"]
 
+_SCALAR_MAX = 16   # up to this many points, project's element-wise tail runs on plain floats
+
 
 def _vec3(name: str, value) -> tuple[float, float, float]:
     try:
@@ -96,6 +98,8 @@ class PinholeCamera:
     exposure_s: float = 0.0
     latency_s: float = 0.0
     _R_CW: np.ndarray = field(init=False, repr=False, compare=False)
+    _t: np.ndarray = field(init=False, repr=False, compare=False)
+    _distorted: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_positive("fx", self.fx)
@@ -116,6 +120,10 @@ class PinholeCamera:
         R, _ = cv2.Rodrigues(np.asarray(self.rvec, dtype=np.float64).reshape(3, 1))
         R.setflags(write=False)
         object.__setattr__(self, "_R_CW", R)
+        t = np.asarray(self.tvec, dtype=float)
+        t.setflags(write=False)
+        object.__setattr__(self, "_t", t)
+        object.__setattr__(self, "_distorted", any(getattr(self, n) != 0.0 for n in ("k1", "k2", "p1", "p2", "k3")))
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -216,7 +224,7 @@ class PinholeCamera:
 
     @property
     def has_distortion(self) -> bool:
-        return any(getattr(self, n) != 0.0 for n in ("k1", "k2", "p1", "p2", "k3"))
+        return self._distorted
 
     @property
     def frame_period_s(self) -> float:
@@ -241,7 +249,7 @@ class PinholeCamera:
     def to_camera(self, points_W: np.ndarray) -> np.ndarray:
         """Camera-frame coordinates ``X_C = R_CW X_W + t_C`` [m], (N, 3)."""
         P = self._as_points3(points_W)
-        return P @ self._R_CW.T + self.t_C
+        return P @ self._R_CW.T + self._t
 
     def project(self, points_W: np.ndarray) -> np.ndarray:
         """Pixel coordinates [px] of world points.
@@ -259,11 +267,14 @@ class PinholeCamera:
         """
         single = np.ndim(points_W) == 1
         X = self.to_camera(points_W)
+        if X.shape[0] <= _SCALAR_MAX:
+            uv = np.array([self._project_one(p) for p in X.tolist()]).reshape(-1, 2)
+            return uv[0] if single else uv
         z = X[:, 2]
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             x = X[:, 0] / z
             y = X[:, 1] / z
-            if self.has_distortion:
+            if self._distorted:
                 r2 = x * x + y * y
                 radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3))
                 xd = x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x)
@@ -275,6 +286,24 @@ class PinholeCamera:
             uv[:, 1] = self.fy * yd + self.cy
         uv[~(z > 0.0)] = np.nan
         return uv[0] if single else uv
+
+    def _project_one(self, p: list) -> tuple[float, float]:
+        """The element-wise tail of :meth:`project` for one camera-frame point, on plain floats
+        (the same operations in the same order: identical results, without numpy's per-call cost)."""
+        X, Y, z = p
+        if not z > 0.0:
+            return math.nan, math.nan
+        x = X / z
+        y = Y / z
+        if self._distorted:
+            with np.errstate(over="ignore", invalid="ignore"):   # overflow gives inf, as numpy's
+                x, y = np.float64(x), np.float64(y)
+                r2 = x * x + y * y
+                radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3))
+                xd = x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x)
+                yd = y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y
+                return float(self.fx * xd + self.skew * yd + self.cx), float(self.fy * yd + self.cy)
+        return self.fx * x + self.skew * y + self.cx, self.fy * y + self.cy
 
     def scale_px_per_m(self, points_W: np.ndarray) -> np.ndarray:
         """Local image scale ``sqrt(fx fy)/Z_C`` [px/m] at plane/3-D points (NaN behind)."""

@@ -80,6 +80,29 @@ class FrameFaults:
         return any(t0 <= t_s < t1 for t0, t1 in self.occlusions_s)
 
 
+def _all_finite(P: np.ndarray) -> bool:
+    if P.size > 16:
+        return bool(np.isfinite(P).all())
+    for v in P.flat:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+def _mean_rows(P: np.ndarray) -> np.ndarray:
+    """``P.mean(axis=0)`` of a few (k, 2) rows on plain floats (numpy sums axis 0 in row order:
+    the same result)."""
+    if P.shape[0] > 16:
+        return P.mean(axis=0)
+    rows = P.tolist()
+    sx, sy = rows[0]
+    for x, y in rows[1:]:
+        sx += x
+        sy += y
+    k = len(rows)
+    return np.array([sx / k, sy / k])
+
+
 class CameraSensor:
     """Synthetic camera + tracker satisfying ``vservo.interfaces.Sensor``.
 
@@ -144,14 +167,14 @@ class CameraSensor:
     def true_uv_px(self, p_WE_samples: np.ndarray) -> np.ndarray:
         """Exact image [px] of the mean sampled position (NaN behind the camera)."""
         P = np.asarray(p_WE_samples, dtype=float).reshape(-1, 2)
-        return self.camera.project(P.mean(axis=0))
+        return self.camera.project(_mean_rows(P))
 
     def capture(self, t_s: float, p_WE_samples: np.ndarray) -> Measurement:
         """One frame: ``p_WE_samples`` (k, 2) [m] are the positions over the exposure."""
         P = np.asarray(p_WE_samples, dtype=float)
         if P.ndim == 1:
             P = P[None, :]
-        if P.ndim != 2 or P.shape[1] != 2 or P.shape[0] < 1 or not np.isfinite(P).all():
+        if P.ndim != 2 or P.shape[1] != 2 or P.shape[0] < 1 or not _all_finite(P):
             raise ParameterError(f"p_WE_samples with shape {np.shape(p_WE_samples)} is not allowed: "
                                  "expected finite (k, 2) positions [m], k >= 1")
         t_s = float(t_s)
@@ -165,9 +188,11 @@ class CameraSensor:
             self.last_true_uv_px = uv
             if occluded:
                 return Measurement(t_s, _NAN2, False, "occluded")
-            if not math.isfinite(uv[0]):
+            u, v = uv.tolist()
+            if not math.isfinite(u):
                 return Measurement(t_s, _NAN2, False, "marker behind the camera")
-            if not self.camera.in_view(uv)[0]:
+            cam = self.camera
+            if not (-0.5 <= u <= cam.width - 0.5 and -0.5 <= v <= cam.height - 0.5):  # in_view
                 return Measurement(t_s, _NAN2, False,
                                    f"marker out of view (u, v = {uv[0]:.1f}, {uv[1]:.1f} px)")
             return Measurement(t_s, uv, True)

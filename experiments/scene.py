@@ -46,7 +46,8 @@ class SceneSensor:
     def __init__(self, sensor: CameraSensor, plant, draw_links: bool):
         self.sensor = sensor
         self.plant = plant
-        self.draw_links = draw_links and hasattr(plant, "link_segments")
+        # the links only matter in rendered frames
+        self.draw_links = draw_links and sensor.render and hasattr(plant, "link_segments")
         self.frame_period_s = sensor.frame_period_s
         self.exposure_s = sensor.exposure_s
         self.latency_s = sensor.latency_s

@@ -300,6 +300,22 @@ class FiveBar:
         return (np.array([[M00, M01], [M01, M11]]), np.array([C0 + G0, C1 + G1]),
                 np.array([[a, b], [c, d]]))
 
+    def ctc_terms(self, q, qd) -> tuple[float, float, float, float, float]:
+        """``(M00, M01, M11, b0, b1)``: :meth:`mass_matrix` and :meth:`bias` as plain floats in one pass."""
+        M00, M01, M11, G0, G1, C0, C1 = self._dyn(q, qd)
+        return M00, M01, M11, C0 + G0, C1 + G1
+
+    def actuation_rows(self, q) -> list[tuple[float, float]]:
+        """:meth:`actuation_jacobian` as rows of plain floats ``[(S00, S01), (S10, S11)]``."""
+        st = self._state(*_vec2("q", q))
+        a, b, c, d = fd.inverse_jacobian(self._k, st)
+        return [(a, b), (c, d)]
+
+    def gravity_floats(self, q) -> tuple[float, float]:
+        """:meth:`gravity` as two plain floats."""
+        out = self._dyn(q)
+        return out[3], out[4]
+
     # ------------------------------------------------------------------ task space
     def task_mass_matrix(self, p) -> np.ndarray:
         """``M_x = Sᵀ M S`` [kg] at the point ``p`` (working-mode IK)."""

@@ -17,14 +17,21 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
-try:  # pymunk's cffi entry points: the public setters cost ~1 µs each, these ~0.1 µs
+try:  # pymunk's cffi entry points: the public accessors cost ~1 µs each, these ~0.1-0.2 µs
     from pymunk._chipmunk_cffi import lib as _lib
-    _FAST = hasattr(_lib, "cpSpaceStep") and hasattr(_lib, "cpBodySetTorque")
+    _FAST = all(hasattr(_lib, f) for f in ("cpSpaceStep", "cpBodySetTorque", "cpBodyGetAngle",
+                                           "cpBodyGetAngularVelocity", "cpBodyGetPosition",
+                                           "cpBodyGetRotation"))
 except ImportError:  # pragma: no cover - other pymunk builds
     _lib, _FAST = None, False
+if _FAST:   # the C getters behind Body.angle, .angular_velocity, .position, .rotation_vector
+    _angle, _omega = _lib.cpBodyGetAngle, _lib.cpBodyGetAngularVelocity
+    _pos, _rot = _lib.cpBodyGetPosition, _lib.cpBodyGetRotation
 
 from vsbase.errors import ParameterError, SimulationDiverged
 from vsbase.params import check_finite, check_int, check_nonnegative, check_positive
+
+_F64 = np.dtype(np.float64)
 
 __all__ = ["PlantOptions", "PymunkPlant", "link_body", "place_link"]
 
@@ -96,6 +103,23 @@ def world_point(body: pymunk.Body, lx: float, ly: float) -> tuple[float, float]:
     return p.x + c * lx - s * ly, p.y + s * lx + c * ly
 
 
+def _pose(body):
+    """``(x, y, cos θ, sin θ)`` of a body: the cffi getters when available, else the public API."""
+    if _FAST:
+        cb = body._body
+        p, r = _pos(cb), _rot(cb)
+        return p.x, p.y, r.x, r.y
+    p, (c, s) = body.position, body.rotation_vector
+    return p.x, p.y, c, s
+
+
+def segment_points(body, l0x: float, l0y: float, l1x: float, l1y: float) -> tuple:
+    """World coordinates ``(x0, y0, x1, y1)`` of two body-local points (one pose read)."""
+    px, py, c, s = _pose(body)
+    return (px + c * l0x - s * l0y, py + s * l0x + c * l0y,
+            px + c * l1x - s * l1y, py + s * l1x + c * l1y)
+
+
 class PymunkPlant:
     """Base of the pymunk plants: the substep loop, friction, disturbance, encoders.
 
@@ -116,6 +140,7 @@ class PymunkPlant:
         self.tau_max_Nm = np.full(n, float(tau_max_Nm))
         self.encoder_resolution_rad = np.full(n, float(encoder_resolution_rad))
         self._tau_max = float(tau_max_Nm)
+        self._tau_shape = (n,)
         p = self.params
         self._b, self._c, self._ws = p.viscous_Nms, p.coulomb_Nm, p.coulomb_velocity_scale_rad_s
         self._friction = self._b > 0.0 or self._c > 0.0
@@ -126,6 +151,9 @@ class PymunkPlant:
     # ------------------------------------------------------------------ construction
     def _new_space(self) -> pymunk.Space:
         """A fresh space (a reset rebuilds it, so no warm-started impulse survives)."""
+        # raw cffi body handles must not outlive their Body wrappers (pymunk frees a body's
+        # constraints through the wrapper's handles): drop them before the old wrappers go
+        self._cbodies = ()
         self._space = pymunk.Space()
         self._space.iterations = self.options.iterations
         self._space.gravity = (0.0, -self._gravity)
@@ -176,24 +204,24 @@ class PymunkPlant:
         SimulationDiverged
             The state became non-finite.
         """
-        try:
-            taus = [float(t) for t in (tau_Nm.tolist() if type(tau_Nm) is np.ndarray else tau_Nm)]
-        except (TypeError, ValueError):
-            taus = []
+        if type(tau_Nm) is np.ndarray and tau_Nm.dtype is _F64 and tau_Nm.shape == self._tau_shape:
+            taus = tau_Nm.tolist()          # already floats
+        else:
+            try:
+                taus = [float(t) for t in (tau_Nm.tolist() if type(tau_Nm) is np.ndarray else tau_Nm)]
+            except (TypeError, ValueError):
+                taus = []
         if len(taus) != self.n_active:
             raise ParameterError(f"tau_Nm = {tau_Nm!r} is not allowed: expected {self.n_active} torques [N·m]")
         if self.options.saturate:
             m = self._tau_max
             taus = [m if t > m else (-m if t < -m else t) for t in taus]
-        dt, bodies = self.physics_dt_s, self._active
-        if _FAST:
-            cspace, cstep = self._cspace, _lib.cpSpaceStep
-            space_step = lambda h: cstep(cspace, h)  # noqa: E731 - no shapes, callbacks or pending adds
-        else:
-            space_step = self._space.step
-        if not (self._friction or self._disturbed) and _FAST:
+        dt = self.physics_dt_s
+        if self._friction or self._disturbed:
+            self._step_loaded(taus, n_substeps, dt)
+        elif _FAST:
             # plain loop on the cffi calls: no per-substep allocation
-            set_t = _lib.cpBodySetTorque
+            cspace, cstep, set_t = self._cspace, _lib.cpSpaceStep, _lib.cpBodySetTorque
             if self.n_active == 2:
                 b0, b1 = self._cbodies
                 t0, t1 = taus
@@ -209,30 +237,49 @@ class PymunkPlant:
                     set_t(b1, t1)
                     set_t(b2, t2)
                     cstep(cspace, dt)
-        elif not (self._friction or self._disturbed):
-            for _ in range(n_substeps):
-                for body, t in zip(bodies, taus):
-                    body.torque = t
-                space_step(dt)
         else:
-            bv, bc, ws, tanh = self._b, self._c, self._ws, math.tanh
-            pairs = list(zip(bodies, taus))
+            for _ in range(n_substeps):
+                for body, t in zip(self._active, taus):
+                    body.torque = t
+                self._space.step(dt)
+        self._n_substeps += n_substeps
+        if not math.isfinite(_omega(self._cbodies[0]) if _FAST else self._active[0].angular_velocity):
+            raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = {self.t_s:.6g} s")
+
+    def _step_loaded(self, taus: list, n_substeps: int, dt: float) -> None:
+        """Substeps with joint friction and/or the end-effector disturbance re-applied each time."""
+        bv, bc, ws, tanh = self._b, self._c, self._ws, math.tanh
+        fx, fy, dist = self._fx, self._fy, self._disturbed
+        if _FAST:   # the same arithmetic on the cffi getters/setters
+            cspace, cstep, set_t, set_f = self._cspace, _lib.cpSpaceStep, _lib.cpBodySetTorque, _lib.cpBodySetForce
+            pairs = list(zip(self._cbodies, taus))
             eb, elx, ely = self._ee
-            fx, fy, dist = self._fx, self._fy, self._disturbed
+            eb = eb._body
+            force = (fx, fy)
             for _ in range(n_substeps):
                 for body, t in pairs:
-                    w = body.angular_velocity
-                    body.torque = t - bv * w - bc * tanh(w / ws)
+                    w = _omega(body)
+                    set_t(body, t - bv * w - bc * tanh(w / ws))
                 if dist:
-                    c, s = eb.rotation_vector
+                    r = _rot(eb)
+                    c, s = r.x, r.y
                     rx, ry = c * elx - s * ely, s * elx + c * ely
-                    eb.force = (fx, fy)
-                    eb.torque = rx * fy - ry * fx
-                space_step(dt)
-        self._n_substeps += n_substeps
-        if not math.isfinite(_lib.cpBodyGetAngularVelocity(self._cbodies[0]) if _FAST
-                             else bodies[0].angular_velocity):
-            raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = {self.t_s:.6g} s")
+                    set_f(eb, force)
+                    set_t(eb, rx * fy - ry * fx)
+                cstep(cspace, dt)
+            return
+        pairs = list(zip(self._active, taus))
+        eb, elx, ely = self._ee
+        for _ in range(n_substeps):
+            for body, t in pairs:
+                w = body.angular_velocity
+                body.torque = t - bv * w - bc * tanh(w / ws)
+            if dist:
+                c, s = eb.rotation_vector
+                rx, ry = c * elx - s * ely, s * elx + c * ely
+                eb.force = (fx, fy)
+                eb.torque = rx * fy - ry * fx
+            self._space.step(dt)
 
     # ------------------------------------------------------------------ readout
     @property
@@ -243,12 +290,23 @@ class PymunkPlant:
     @property
     def q(self) -> np.ndarray:
         """True active joint angles [rad] (absolute, continuous)."""
+        if _FAST:
+            return np.array([_angle(b) for b in self._cbodies])
         return np.array([b.angle for b in self._active])
 
     @property
     def qd(self) -> np.ndarray:
         """True active joint rates [rad/s]."""
+        if _FAST:
+            return np.array([_omega(b) for b in self._cbodies])
         return np.array([b.angular_velocity for b in self._active])
+
+    def state_lists(self) -> tuple[list, list]:
+        """``(q, qd)`` as lists of floats (what the runner reads at every control tick)."""
+        if _FAST:
+            cb = self._cbodies
+            return [_angle(b) for b in cb], [_omega(b) for b in cb]
+        return [b.angle for b in self._active], [b.angular_velocity for b in self._active]
 
     def read_encoders(self) -> np.ndarray:
         """Quantised active angles: ``res · round(q / res)`` [rad] (exact when ``res = 0``)."""
@@ -257,8 +315,18 @@ class PymunkPlant:
     @property
     def p_WE(self) -> np.ndarray:
         """True end-effector position [m], world frame."""
+        return np.array(self.p_WE_xy())
+
+    def p_WE_xy(self) -> tuple[float, float]:
+        """:attr:`p_WE` as two floats (no array: what the runner samples for the camera)."""
+        if _FAST:
+            b, lx, ly = self._ee
+            cb = b._body
+            p, r = _pos(cb), _rot(cb)
+            c, s = r.x, r.y
+            return p.x + c * lx - s * ly, p.y + s * lx + c * ly
         b, lx, ly = self._ee
-        return np.array(world_point(b, lx, ly))
+        return world_point(b, lx, ly)
 
     @property
     def v_WE(self) -> np.ndarray:
@@ -272,6 +340,14 @@ class PymunkPlant:
     def loop_gap_m(self) -> float:
         """Largest distance between the two bodies' copies of any pivot [m]."""
         gap = 0.0
+        if _FAST:
+            for a, (ax, ay), b, (bx, by) in self._pivots:
+                ca, cb = a._body, b._body
+                pa, ra, pb, rb = _pos(ca), _rot(ca), _pos(cb), _rot(cb)
+                dx = (pa.x + ra.x * ax - ra.y * ay) - (pb.x + rb.x * bx - rb.y * by)
+                dy = (pa.y + ra.y * ax + ra.x * ay) - (pb.y + rb.y * bx + rb.x * by)
+                gap = max(gap, math.hypot(dx, dy))
+            return gap
         for a, (ax, ay), b, (bx, by) in self._pivots:
             pa = world_point(a, ax, ay)
             pb = world_point(b, bx, by)

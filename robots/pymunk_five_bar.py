@@ -15,7 +15,7 @@ import numpy as np
 
 from robots import five_bar_dynamics as fd
 from robots.planar_geometry import floats
-from robots.pymunk_common import PlantOptions, PymunkPlant, link_body, place_link, world_point
+from robots.pymunk_common import PlantOptions, PymunkPlant, link_body, place_link, segment_points
 
 __all__ = ["FiveBarPlant"]
 
@@ -95,8 +95,7 @@ class FiveBarPlant(PymunkPlant):
 
     def link_segments(self) -> np.ndarray:
         """Current link endpoints (proximal, distal) of links 2, 3, 4, 5 [m], shape (4, 2, 2)."""
-        out = np.empty((4, 2, 2))
-        for i, (b, r, L) in enumerate(self._links):
-            out[i, 0] = world_point(b, -r, 0.0)
-            out[i, 1] = world_point(b, L - r, 0.0)
-        return out
+        flat = []
+        for b, r, L in self._links:
+            flat.extend(segment_points(b, -r, 0.0, L - r, 0.0))
+        return np.array(flat).reshape(4, 2, 2)

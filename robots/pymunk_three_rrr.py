@@ -15,7 +15,7 @@ import numpy as np
 
 from robots import three_rrr_dynamics as td
 from robots.planar_geometry import floats
-from robots.pymunk_common import PlantOptions, PymunkPlant, _quantise, link_body, place_link, world_point
+from robots.pymunk_common import PlantOptions, PymunkPlant, _quantise, link_body, place_link, segment_points
 from vsbase.errors import ParameterError
 
 __all__ = ["ThreeRRRPlant"]
@@ -111,8 +111,7 @@ class ThreeRRRPlant(PymunkPlant):
     def link_segments(self) -> np.ndarray:
         """Current link endpoints of proximal 1–3 then distal 1–3 [m], shape (6, 2, 2)."""
         h = 0.5 * self.params.L_m
-        out = np.empty((6, 2, 2))
-        for i, b in enumerate(self._prox + self._dist):
-            out[i, 0] = world_point(b, -h, 0.0)
-            out[i, 1] = world_point(b, h, 0.0)
-        return out
+        flat = []
+        for b in self._prox + self._dist:
+            flat.extend(segment_points(b, -h, 0.0, h, 0.0))
+        return np.array(flat).reshape(6, 2, 2)

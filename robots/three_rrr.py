@@ -127,6 +127,16 @@ class ThreeRRR:
         x, y, S = td.fk_S(self._k, q1, q2, q3)
         return np.array(S).reshape(3, 2)
 
+    def actuation_rows(self, q_active) -> list[tuple[float, float]]:
+        """:meth:`actuation_jacobian` as rows of plain floats ``[(S_i1, S_i2), ...]``."""
+        q1, q2, q3 = _vec("q_active", q_active, 3)
+        S = td.fk_S(self._k, q1, q2, q3)[2]
+        return [(S[0], S[1]), (S[2], S[3]), (S[4], S[5])]
+
+    def gravity_floats(self, q_active) -> tuple[float, float, float]:
+        """:meth:`gravity` as plain floats (horizontal plane: zeros)."""
+        return tuple(self.gravity(q_active).tolist())
+
     def W(self, x) -> np.ndarray:
         """``W = ∂q/∂X`` (6, 2), rows ``(q1, q2, q3, α1, α2, α3)`` [1/m]."""
         xx, yy = _vec("x", x, 2)

@@ -32,8 +32,12 @@ import numpy as np
 
 from vsbase.errors import ParameterError
 from vsbase.params import check_nonnegative, check_positive
+from vservo.loop import fast_method
 
 FD_STEP_S = 1e-5
+PRECOMPUTE_MAX = 200_000   #: periodic tables up to this many ticks are filled at configure time
+_TABLES: dict = {}         # filled tables shared by equal (model, trajectory, dt): sweeps rebuild them
+_TABLES_MAX = 4
 
 
 @dataclass(frozen=True)
@@ -132,6 +136,30 @@ class DesiredJointMotion:
             if abs(n - round(n)) < 1e-9 * max(1.0, n):
                 self._n = int(round(n))
         self._cache: dict[int, tuple] = {}
+        self._flat: dict[int, tuple] = {}
+
+    def prepare(self) -> None:
+        """Fill the table of one period now (configure time) for a periodic trajectory of at
+        most :data:`PRECOMPUTE_MAX` ticks; an equal model, trajectory and period reuse a table
+        filled before.  The entries are those :meth:`at` would compute on demand."""
+        n = self._n
+        if n is None or n > PRECOMPUTE_MAX:
+            return
+        try:
+            key = (type(self.model), self.model.params, type(self.trajectory), self.trajectory.params,
+                   self.dt_s)
+            hash(key)
+        except (AttributeError, TypeError):
+            key = None
+        if key is not None and key in _TABLES:
+            self._cache, self._flat = _TABLES[key]
+            return
+        for k in range(n):
+            self.at_lists(k * self.dt_s)
+        if key is not None:
+            if len(_TABLES) >= _TABLES_MAX:
+                _TABLES.pop(next(iter(_TABLES)))
+            _TABLES[key] = (self._cache, self._flat)
 
     def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(θ_d, ω_d, α_d)`` at the control tick nearest ``t_s``."""
@@ -143,6 +171,17 @@ class DesiredJointMotion:
             hit = joint_motion(self.model, p, pd, pdd)
             if len(self._cache) < 2_000_000:
                 self._cache[key] = hit
+        return hit
+
+    def at_lists(self, t_s: float) -> tuple[list, list, list]:
+        """:meth:`at` as lists of plain floats (cached too: the controller's hot path)."""
+        k = int(round(t_s / self.dt_s))
+        key = k % self._n if self._n else k
+        hit = self._flat.get(key)
+        if hit is None:
+            hit = tuple(np.asarray(a, dtype=float).tolist() for a in self.at(t_s))
+            if len(self._flat) < 2_000_000:
+                self._flat[key] = hit
         return hit
 
 
@@ -161,6 +200,7 @@ class _JointTracker:
                                      "sample(t) -> (p, pd, pdd) or a DesiredJointMotion")
             desired = DesiredJointMotion(model, desired, self.control_dt_s)
         self.desired = desired
+        desired.prepare()
         self.reset()
 
     def reset(self) -> None:
@@ -205,9 +245,13 @@ class ComputedTorque(_JointTracker):
         if not isinstance(gains, CTCGains):
             raise ParameterError(f"gains = {gains!r} is not allowed: expected CTCGains")
         self.gains = gains
+        # the plain-float path for a two-joint model with ctc_terms (robots.five_bar)
+        self._terms = fast_method(model, "ctc_terms", "mass_matrix", "bias")
         super().__init__(model, desired, control_dt_s)
 
     def step(self, t_s: float, q, qd) -> np.ndarray:
+        if self._terms is not None:
+            return self._step_floats(t_s, q, qd)
         q, qd, qddr, e, ed = self._errors(t_s, q, qd)
         g = self.gains
         acc = qddr + g.kp * e + g.kv * ed
@@ -215,6 +259,27 @@ class ComputedTorque(_JointTracker):
             self._I = self._I + self.control_dt_s * e
             acc = acc + g.ki * self._I
         return self.model.mass_matrix(q) @ acc + np.asarray(self.model.bias(q, qd), dtype=float)
+
+    def _step_floats(self, t_s: float, q, qd) -> np.ndarray:
+        """:meth:`step` on plain floats: the same operations in the same order, except that
+        ``M·acc`` is summed in Python (numpy's 2×2 matmul goes through BLAS, whose FMA kernels
+        depend on the CPU: the two differ in the last bit)."""
+        (r0, r1), (rd0, rd1), (rdd0, rdd1) = self.desired.at_lists(t_s)
+        q0, q1 = q.tolist() if type(q) is np.ndarray else map(float, q)
+        w0, w1 = qd.tolist() if type(qd) is np.ndarray else map(float, qd)
+        e0, e1, ed0, ed1 = r0 - q0, r1 - q1, rd0 - w0, rd1 - w1
+        self._log = (r0, r1, rd0, rd1, rdd0, rdd1, e0, e1, ed0, ed1)
+        g = self.gains
+        a0 = rdd0 + g.kp * e0 + g.kv * ed0
+        a1 = rdd1 + g.kp * e1 + g.kv * ed1
+        if g.ki:
+            I0, I1 = (0.0, 0.0) if self._I is None else self._I
+            dt = self.control_dt_s
+            self._I = (I0 + dt * e0, I1 + dt * e1)
+            a0 = a0 + g.ki * self._I[0]
+            a1 = a1 + g.ki * self._I[1]
+        M00, M01, M11, b0, b1 = self._terms(q, qd)
+        return np.array([M00 * a0 + M01 * a1 + b0, M01 * a0 + M11 * a1 + b1])
 
 
 class JointPID(_JointTracker):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -41,18 +43,46 @@ class EncoderReader:
         self.control_dt_s = control_dt_s
         self.velocity = velocity
         self._last: np.ndarray | None = None
+        self._lastl: list | None = None
+        self._res = self.resolution.reshape(-1).tolist() if self.resolution.ndim <= 1 else []
 
     def reset(self) -> None:
         self._last = None
+        self._lastl = None
 
-    def read(self, q_true: np.ndarray, qd_true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(q_meas, qd_meas)`` for one control tick."""
-        q = quantize(q_true, self.resolution)
-        if self.velocity == "true":
-            qd = np.array(qd_true, dtype=float)
-        elif self._last is None:
+    def read(self, q_true, qd_true) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(q_meas, qd_meas)`` for one control tick (arrays or sequences of floats in).
+
+        The same arithmetic as :func:`quantize` and the array difference, on plain
+        floats (a control tick has 2–3 joints: numpy would cost more than the math).
+        """
+        ql = q_true.tolist() if type(q_true) is np.ndarray else list(q_true)
+        res = self._res
+        if len(ql) != len(res) or (self.velocity == "difference" and self._lastl is not None
+                                   and len(ql) != len(self._lastl)):
+            return self._read_array(np.asarray(q_true, dtype=float), qd_true)
+        q = [_round_count(v, r) if r > 0.0 else float(v) for v, r in zip(ql, res)]
+        if self.velocity == "true" or self._lastl is None:
             qd = np.array(qd_true, dtype=float)  # first tick: the initial rate is known
+        else:
+            dt = self.control_dt_s
+            qd = np.array([(a - b) / dt for a, b in zip(q, self._lastl)])
+        self._lastl = q
+        self._last = qa = np.array(q)
+        return qa, qd
+
+    def _read_array(self, q_true: np.ndarray, qd_true) -> tuple[np.ndarray, np.ndarray]:
+        q = quantize(q_true, self.resolution)
+        if self.velocity == "true" or self._last is None:
+            qd = np.array(qd_true, dtype=float)
         else:
             qd = (q - self._last) / self.control_dt_s
         self._last = q
+        self._lastl = q.tolist() if q.ndim == 1 else None
         return q, qd
+
+
+def _round_count(v: float, r: float) -> float:
+    """``np.round(v / r) * r`` on floats (round half to even; the sign of a zero kept)."""
+    k = round(v / r)
+    return k * r if k else math.copysign(0.0, v / r) * r

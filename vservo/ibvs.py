@@ -47,6 +47,7 @@ from vsbase.measurement import Measurement
 from vsbase.params import check_choice, check_nonnegative, check_positive
 from vsbase.planar import PlanarCamera
 from vservo.filters import DEFAULT_METHOD, METHODS, LeadFilter
+from vservo.loop import fast_method
 from vservo.torque_map import DEFAULT_DAMPING_THRESHOLD, torque_map_rows
 
 POLICIES = ("hold", "decay", "stop")
@@ -167,6 +168,11 @@ class IBVSPID:
         self._g1, self._g2, self._g3 = gains.k1 * a2, gains.k2 * a2, gains.k3 * a2
         self.filter = LeadFilter(gains.a, self.frame_period_s, options.discretization)
         self._tau_max = tuple(float(t) for t in options.tau_max_Nm)
+        # plain-float fast paths of the robot model when it has them (robots.three_rrr, five_bar)
+        self._rows = fast_method(model, "actuation_rows", "actuation_jacobian") or (
+            lambda q: np.asarray(self.model.actuation_jacobian(q), dtype=float).tolist())
+        self._gravity = fast_method(model, "gravity_floats", "gravity") or (
+            lambda q: [float(g) for g in np.asarray(self.model.gravity(q), dtype=float)])
         self.reset()
 
     # ------------------------------------------------------------------ protocol
@@ -220,8 +226,7 @@ class IBVSPID:
                 raise TrackingLost(self.lost_reason)
         opts = self.options
         gap = self._invalid_since is not None
-        S = self.model.actuation_jacobian(q)
-        rows = S.tolist()
+        rows = self._rows(q)
         n = len(rows)
         if self._X is None or (gap and opts.invalid_policy == "stop"):
             Y1 = Y2 = math.nan
@@ -231,7 +236,7 @@ class IBVSPID:
             _, smin, damped = torque_map_rows(rows, 0.0, 0.0, opts.damping_threshold)
             tau = [0.0] * n
             if opts.gravity_compensation and self._X is None:
-                tau = list(np.asarray(self.model.gravity(q), dtype=float))
+                tau = list(self._gravity(q))
             self._log = (ref[0], ref[1], Y1, Y2, self._vt[0], self._vt[1], self._I[0], self._I[1], 0.0, 0.0,
                          smin, float(damped), 0.0 if gap or self._X is None else 1.0)
             return np.array(tau, dtype=float)
@@ -257,12 +262,11 @@ class IBVSPID:
             if any(abs(t) > tm for t, tm in zip(tau, self._tau_max)):
                 self._I = I_prev
         if opts.gravity_compensation:
-            g = self.model.gravity(q)
-            tau = [t + float(gi) for t, gi in zip(tau, g)]
+            tau = [t + gi for t, gi in zip(tau, self._gravity(q))]
         self._u_last = (ux, uy)
         self._log = (ref[0], ref[1], Y1, Y2, vt[0], vt[1], self._I[0], self._I[1], ux, uy, smin, float(damped),
                      0.0 if gap else 1.0)
-        return np.array(tau, dtype=float)
+        return np.array(tau)
 
     def log_values(self) -> tuple[float, ...]:
         return self._log

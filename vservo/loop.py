@@ -126,85 +126,29 @@ def run_loop(plant: Plant, controller: Controller, sensor: Sensor | None, option
     controller.reset()
     if sensor is not None:
         sensor.reset(rng)
-    res = plant.encoder_resolution_rad if options.quantize_encoders else np.zeros(n)
-    encoders = EncoderReader(res, options.control_dt_s, options.encoder_velocity)
-    tau_max = np.asarray(plant.tau_max_Nm, dtype=float)
-    h, N, Nc = sched.physics_dt_s, sched.n_total, sched.n_control
-    Nf, Nl = sched.n_frame, sched.n_latency
     Nj = 0 if options.latency_jitter_s == 0.0 else check_multiple(
-        "latency_jitter_s", options.latency_jitter_s, h)
-    n_gap = max(1, round(options.gap_check_period_s / options.control_dt_s))
-    tau = np.zeros(n)
-    held = [math.nan, math.nan, 0.0, math.nan]  # u_px, v_px, valid, frame_t_s
-    arrivals: deque[tuple[int, Measurement]] = deque()
-    next_ctrl, next_cap = 0, (0 if sensor is not None else N + 1)
-    samples_due = deque(sched.sample_ticks(0)) if sensor is not None else deque()
-    samples: list[np.ndarray] = []
-    was_saturated, was_valid = False, True
+        "latency_jitter_s", options.latency_jitter_s, plant.physics_dt_s)
+    cam = None if sensor is None else _Camera(sensor, plant, controller, sched, rng, Nj, result, frame_sink)
+    ctl = _Control(plant, controller, options, cam, result)
+    h, N, Nc = sched.physics_dt_s, sched.n_total, sched.n_control
+    next_ctrl = 0
     progress = Progress(options.duration_s, label, options.progress)
     t_wall = time.perf_counter()
     tick = 0
     try:
         while True:
             t = tick * h
-            while samples_due and samples_due[0] == tick:
-                samples.append(plant.p_WE)
-                samples_due.popleft()
-            if tick == next_cap:
-                m = sensor.capture(t, np.array(samples))
-                result.frames += 1
-                result.invalid_frames += not m.valid
-                if frame_sink is not None:
-                    frame_sink(m, np.mean(samples, axis=0))
-                arrival = tick + Nl + (int(rng.integers(0, Nj + 1)) if Nj else 0)
-                if arrivals and arrival < arrivals[-1][0]:
-                    arrival = arrivals[-1][0]  # frames arrive in capture order
-                arrivals.append((arrival, m))
-                next_cap += Nf
-                samples = []
-                samples_due = deque(sched.sample_ticks(next_cap))
-                while samples_due and samples_due[0] == tick:
-                    samples.append(plant.p_WE)
-                    samples_due.popleft()
-            while arrivals and arrivals[0][0] == tick:
-                m = arrivals.popleft()[1]
-                controller.measure(t, m)
-                held = [m.uv_px[0], m.uv_px[1], float(m.valid), m.t_capture_s]
-                if m.valid != was_valid:
-                    result.events.append({"t_s": t, "kind": "marker_found" if m.valid else "marker_lost",
-                                          "detail": m.reason})
-                    was_valid = m.valid
+            if cam is not None and tick == cam.next_tick:
+                cam.advance(tick, t)          # blur samples, capture, arrivals (in this order)
             if tick == next_ctrl:
-                q_true, qd_true = plant.q, plant.qd
-                if not (np.all(np.isfinite(q_true)) and np.all(np.isfinite(qd_true))):
-                    raise SimulationDiverged(f"non-finite plant state at t = {t:.4f} s: q = {q_true}")
-                gap = plant.loop_gap_m() if (next_ctrl // Nc) % n_gap == 0 else 0.0
-                if gap > options.max_loop_gap_m:
-                    raise SimulationDiverged(f"loop-closure gap {gap * 1e3:.3g} mm at t = {t:.4f} s exceeds "
-                                             f"max_loop_gap_m = {options.max_loop_gap_m * 1e3:.3g} mm")
-                q_m, qd_m = encoders.read(q_true, qd_true)
-                tau_cmd = np.asarray(controller.step(t, q_m, qd_m), dtype=float)
-                if not np.all(np.isfinite(tau_cmd)):
-                    raise SimulationDiverged(f"controller commanded non-finite torque {tau_cmd} at t = {t:.4f} s")
-                tau = np.clip(tau_cmd, -tau_max, tau_max)
-                saturated = bool(np.any(tau != tau_cmd))
-                result.saturated_ticks += saturated
-                if saturated != was_saturated:
-                    result.events.append({"t_s": t, "kind": "saturation_start" if saturated
-                                          else "saturation_end", "detail": ""})
-                    was_saturated = saturated
-                p = plant.p_WE
-                row = [t, *q_true, *qd_true, *tau, float(saturated), p[0], p[1]]
-                if sensor is not None:
-                    row += held
-                log.append(row + list(controller.log_values()))
+                ctl.update(t, next_ctrl // Nc)  # encoders, controller, saturation, log row
                 next_ctrl += Nc
                 progress.update(t)
             if tick >= N:
                 break
-            nxt = min(next_ctrl, next_cap, N, samples_due[0] if samples_due else N,
-                      arrivals[0][0] if arrivals else N)
-            plant.step(tau, nxt - tick)
+            nxt = next_ctrl if cam is None or next_ctrl < cam.next_tick else cam.next_tick
+            nxt = N if N < nxt else nxt
+            plant.step(ctl.tau, nxt - tick)
             tick = nxt
     except Exception as exc:  # noqa: BLE001 - stored, the caller decides (the log is kept)
         result.error = exc
@@ -215,3 +159,169 @@ def run_loop(plant: Plant, controller: Controller, sensor: Sensor | None, option
         result.sim_s = tick * h
     return result
 
+
+def fast_method(obj, fast: str, *slow: str):
+    """``obj.<fast>`` if it can stand in for the ``slow`` attributes, else None.
+
+    A plain-float fast path (``state_lists`` for ``q``/``qd``, ``actuation_rows`` for
+    ``actuation_jacobian`` ...) is used only when the class that defines it also
+    provides (itself or from a base) every slow attribute: a subclass, proxy or
+    instance that overrides a slow attribute gets the slow path it changed.
+    """
+    def owner(name):
+        return next((k for k in type(obj).__mro__ if name in vars(k)), None)
+    f = owner(fast)
+    if f is None or any(n in getattr(obj, "__dict__", {}) for n in (fast, *slow)):
+        return None
+    for name in slow:
+        o = owner(name)
+        if o is None or not issubclass(f, o):
+            return None
+    return getattr(obj, fast)
+
+
+def _all_finite(values: list) -> bool:
+    for v in values:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+def _xy_reader(plant: Plant) -> Callable[[], tuple]:
+    """``() → (x, y)`` of the end-effector: the plant's float fast path if it has one."""
+    fast = fast_method(plant, "p_WE_xy", "p_WE")
+    return fast or (lambda: tuple(np.asarray(plant.p_WE, dtype=float).tolist()))
+
+
+class _Camera:
+    """The sensor's side of the loop: blur samples, captures and delayed, ordered arrivals.
+
+    ``next_tick`` is the next tick at which something is due; :meth:`advance`
+    does everything due at that tick and leaves ``held`` (the last arrived
+    frame's ``u_px, v_px, valid, frame_t_s``) for the log.
+    """
+
+    def __init__(self, sensor: Sensor, plant: Plant, controller: Controller, sched: Schedule,
+                 rng: np.random.Generator, n_jitter: int, result: RunResult, frame_sink: FrameSink | None):
+        self.sensor, self.controller, self.sched = sensor, controller, sched
+        self.rng, self.n_jitter, self.result, self.frame_sink = rng, n_jitter, result, frame_sink
+        self.xy = _xy_reader(plant)
+        self.Nf, self.Nl = sched.n_frame, sched.n_latency
+        self.held = [math.nan, math.nan, 0.0, math.nan]
+        self.arrivals: deque[tuple[int, Measurement]] = deque()
+        self.next_cap = 0
+        ne = sched.n_exposure
+        self._offsets = [s - ne for s in sched.sample_ticks(ne)]   # sample ticks - capture tick
+        self._ne = ne
+        self.due = deque(sched.sample_ticks(0))
+        self.samples: list[tuple] = []
+        self.was_valid = True
+        self.next_tick = self.due[0]
+
+    def advance(self, tick: int, t: float) -> None:
+        due = self.due
+        while due and due[0] == tick:
+            self.samples.append(self.xy())
+            due.popleft()
+        if tick == self.next_cap:
+            self._capture(tick, t)
+        arrivals = self.arrivals
+        while arrivals and arrivals[0][0] == tick:
+            self._arrive(t, arrivals.popleft()[1])
+        due = self.due
+        nxt = due[0] if due else self.next_cap
+        self.next_tick = arrivals[0][0] if arrivals and arrivals[0][0] < nxt else nxt
+
+    def _capture(self, tick: int, t: float) -> None:
+        samples = np.array(self.samples)
+        m = self.sensor.capture(t, samples)
+        result = self.result
+        result.frames += 1
+        result.invalid_frames += not m.valid
+        if self.frame_sink is not None:
+            self.frame_sink(m, np.mean(samples, axis=0))
+        arrival = tick + self.Nl + (int(self.rng.integers(0, self.n_jitter + 1)) if self.n_jitter else 0)
+        if self.arrivals and arrival < self.arrivals[-1][0]:
+            arrival = self.arrivals[-1][0]  # frames arrive in capture order
+        self.arrivals.append((arrival, m))
+        self.next_cap += self.Nf
+        self.samples = []
+        self.due = due = deque(self._sample_ticks(self.next_cap))
+        while due and due[0] == tick:
+            self.samples.append(self.xy())
+            due.popleft()
+
+    def _sample_ticks(self, capture: int) -> list[int]:
+        """``sched.sample_ticks(capture)``; away from t = 0 (no clamping) a shift of the same offsets."""
+        if capture >= self._ne:
+            return [capture + o for o in self._offsets]
+        return self.sched.sample_ticks(capture)
+
+    def _arrive(self, t: float, m: Measurement) -> None:
+        self.controller.measure(t, m)
+        self.held = [m.uv_px[0], m.uv_px[1], float(m.valid), m.t_capture_s]
+        if m.valid != self.was_valid:
+            self.result.events.append({"t_s": t, "kind": "marker_found" if m.valid else "marker_lost",
+                                       "detail": m.reason})
+            self.was_valid = m.valid
+
+
+class _Control:
+    """One control tick: state checks, encoders, the controller, saturation and the log row.
+
+    Works on plain floats (the plant's state as lists, the torque clipped per
+    joint) and leaves the held torque in ``tau`` for the plant.
+    """
+
+    def __init__(self, plant: Plant, controller: Controller, options: LoopOptions, cam: _Camera | None,
+                 result: RunResult):
+        n = plant.n_active
+        self.plant, self.controller, self.options, self.cam, self.result = plant, controller, options, cam, result
+        res = plant.encoder_resolution_rad if options.quantize_encoders else np.zeros(n)
+        self.encoders = EncoderReader(res, options.control_dt_s, options.encoder_velocity)
+        self.tau_max = np.asarray(plant.tau_max_Nm, dtype=float)
+        self.limits = [(-m, m) for m in np.broadcast_to(self.tau_max, (n,)).tolist()]
+        self.n = n
+        self.n_gap = max(1, round(options.gap_check_period_s / options.control_dt_s))
+        self.xy = _xy_reader(plant)
+        self.state = fast_method(plant, "state_lists", "q", "qd") or (
+            lambda: (np.asarray(plant.q, dtype=float).tolist(), np.asarray(plant.qd, dtype=float).tolist()))
+        self.tau = np.zeros(n)
+        self.was_saturated = False
+
+    def update(self, t: float, k: int) -> None:
+        plant = self.plant
+        q, qd = self.state()
+        if not (_all_finite(q) and _all_finite(qd)):
+            raise SimulationDiverged(f"non-finite plant state at t = {t:.4f} s: q = {np.array(q)}")
+        if k % self.n_gap == 0:
+            gap = plant.loop_gap_m()
+            if gap > self.options.max_loop_gap_m:
+                raise SimulationDiverged(f"loop-closure gap {gap * 1e3:.3g} mm at t = {t:.4f} s exceeds "
+                                         f"max_loop_gap_m = {self.options.max_loop_gap_m * 1e3:.3g} mm")
+        q_m, qd_m = self.encoders.read(q, qd)
+        tau, saturated = self._saturate(self.controller.step(t, q_m, qd_m), t)
+        self.result.saturated_ticks += saturated
+        if saturated != self.was_saturated:
+            self.result.events.append({"t_s": t, "kind": "saturation_start" if saturated
+                                       else "saturation_end", "detail": ""})
+            self.was_saturated = saturated
+        x, y = self.xy()
+        held = self.cam.held if self.cam is not None else ()
+        self.result.log.append([t, *q, *qd, *tau, float(saturated), x, y, *held,
+                                *self.controller.log_values()])
+
+    def _saturate(self, tau_cmd, t: float) -> tuple[list, bool]:
+        """Clip the commanded torques to the actuator limits; sets ``self.tau``."""
+        tau_cmd = np.asarray(tau_cmd, dtype=float)
+        if tau_cmd.shape != (self.n,):   # general (broadcasting) path
+            if not np.all(np.isfinite(tau_cmd)):
+                raise SimulationDiverged(f"controller commanded non-finite torque {tau_cmd} at t = {t:.4f} s")
+            self.tau = np.clip(tau_cmd, -self.tau_max, self.tau_max)
+            return self.tau.tolist(), bool(np.any(self.tau != tau_cmd))
+        cmd = tau_cmd.tolist()
+        if not _all_finite(cmd):
+            raise SimulationDiverged(f"controller commanded non-finite torque {tau_cmd} at t = {t:.4f} s")
+        out = [lo if v < lo else (hi if v > hi else v) for v, (lo, hi) in zip(cmd, self.limits)]
+        self.tau = np.array(out)
+        return out, out != cmd
