@@ -186,9 +186,13 @@ class SquareExperiment(Experiment):
             notes.append(f"faults.occlusion_start_s = {f.occlusion_start_s:g} s is after the end of the run "
                          f"(duration_s = {cfg.duration_s:g} s): no occlusion happens")
         if gains.k3 > 0:
-            notes.append(f"integral time constant k1/k3 = {gains.k1 / gains.k3:.3g} s: over a "
-                         f"{cfg.duration_s:g} s run the integral action removes only a fraction of a "
-                         "steady-state error (raise controller.k3 to see it act)")
+            tau_i = gains.k1 / gains.k3  # the slow closed-loop pole is at about -k3/k1
+            removed = 100.0 * (1.0 - math.exp(-cfg.duration_s / tau_i))
+            note = (f"integral time constant k1/k3 = {tau_i:.3g} s: over the {cfg.duration_s:g} s run the "
+                    f"integral action removes about {removed:.0f} % of a constant offset")
+            if tau_i > cfg.duration_s:
+                note += " (raise controller.k3 to see it act)"
+            notes.append(note)
 
         def video(out_dir: Path):
             return CameraVideo(out_dir, sensor, lambda: tuple(ctrl.log_values()[:2]))

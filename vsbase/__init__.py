@@ -10,6 +10,7 @@ from vsbase.errors import (
     ConfigurationRefused,
     FrameSourceError,
     ParameterError,
+    RunInterrupted,
     SimulationDiverged,
     SingularConfiguration,
     TrackingLost,
@@ -26,4 +27,5 @@ __all__ = [
     "SimulationDiverged",
     "FrameSourceError",
     "ConfigurationRefused",
+    "RunInterrupted",
 ]

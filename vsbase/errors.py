@@ -9,11 +9,12 @@
     ├── ConfigurationRefused             a configuration the stability certificate refuses
     ├── SingularConfiguration            the robot is at (or too near) a singularity
     ├── TrackingLost                     the marker was lost for longer than the policy allows
-    └── SimulationDiverged               NaN state, loop-closure gap past tolerance, ...
+    ├── SimulationDiverged               NaN state, loop-closure gap past tolerance, ...
+    └── RunInterrupted                   the user stopped the run (Ctrl-C); the log is kept
 
 The CLI maps ``ParameterError`` to exit code 2, ``ConfigurationRefused`` to 3 and
 the run-time faults (``TrackingLost``, ``SimulationDiverged``,
-``SingularConfiguration`` raised during a run) to 4.
+``SingularConfiguration`` raised during a run) to 4, ``RunInterrupted`` to 130.
 """
 
 from __future__ import annotations
@@ -53,3 +54,7 @@ class TrackingLost(VServoError):
 
 class SimulationDiverged(VServoError):
     """The simulated plant left its valid domain (non-finite state, open loop closure)."""
+
+
+class RunInterrupted(VServoError):
+    """The user interrupted a run (Ctrl-C); the log up to that point is kept."""

@@ -10,13 +10,15 @@ listed in :mod:`experiments.config`.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Sequence
 
 from vsbase.errors import ConfigurationRefused, ParameterError, VServoError
 from vservo import experiment as registry
-from vservo.session import EXIT_FAULT, EXIT_INVALID, EXIT_OK, EXIT_REFUSED, default_out_dir, execute
+from vservo.session import (EXIT_FAULT, EXIT_INTERRUPTED, EXIT_INVALID, EXIT_OK, EXIT_REFUSED, clear_previous_run,
+                            default_out_dir, execute)
 
 EPILOG = """\
 examples:
@@ -27,7 +29,8 @@ examples:
   vservo run circle --set trajectory.period_s=8 --video
   vservo replay runs/square-*/camera.avi --out runs/replay
   vservo sweep square --grid controller.k3=0,5.73e-8 --grid camera.fps=250,500
-exit codes: 0 ok, 2 invalid input, 3 refused by the stability certificate, 4 run-time fault
+exit codes: 0 ok, 2 invalid input, 3 refused by the stability certificate, 4 run-time fault,
+  130 interrupted (Ctrl-C; the log up to then is kept)
 """
 
 
@@ -60,6 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run even if the stability certificate refuses the configuration "
                         "(the summary flags the run)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true",
+                   help="replace an earlier run in --out (otherwise such a directory is refused)")
 
     p = sub.add_parser("check", help="print the stability certificate only (no simulation)")
     p.add_argument("name", help="experiment name")
@@ -109,6 +114,7 @@ def _cmd_run(args) -> int:
         raise ParameterError(f"{exp.name} is not a closed-loop run: use `vservo {exp.name} SOURCE`")
     cfg = exp.resolve_config(args.config, args.sets)
     out = Path(args.out) if args.out else default_out_dir(exp.name)
+    clear_previous_run(out, args.force)
     outcome = execute(exp, cfg, out, video=args.video, uncertified=args.uncertified,
                       progress=False if args.quiet else None)
     s = outcome.summary
@@ -203,13 +209,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except VServoError as exc:
         print(f"vservo: run-time fault: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_FAULT
+    except BrokenPipeError:  # `vservo ... | head`: the reader left, nothing more to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
     except OSError as exc:  # a file we were told to read or write: name it, no traceback
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"vservo: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_INVALID
     except KeyboardInterrupt:
         print("vservo: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover

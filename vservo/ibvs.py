@@ -23,7 +23,10 @@ Timing (the same as the certificate's sampled-data model)
 Invalid measurements (the tracker never invents one; neither does this law)
 -------------------------------------------------------------------------------
 ``"hold"``: keep the last valid feature, the filter is not updated (ϑ held),
-the integral frozen.  ``"decay"``: ``u`` decays from its last value as
+the integral frozen.  Under every policy the first valid frame after a gap
+restarts the lead filter at rest (ϑ = 0 on that frame) instead of
+differencing across the gap, which would read the motion over the whole gap
+as one frame's and kick the torque.  ``"decay"``: ``u`` decays from its last value as
 ``exp(−Δt/decay_tau_s)``, integral frozen.  ``"stop"``: zero torque (no gravity
 compensation either).  After ``lost_timeout_s`` without a valid frame (counted
 from the last valid one, or from the first tick), ``lost`` is set and, with
@@ -182,6 +185,7 @@ class IBVSPID:
             self.reference.reset()
         self._X = None              # last valid feature (u, v) [px]
         self._new_frame = False
+        self._restart = False       # restart the lead filter on the next valid frame (after a gap)
         self._last_valid_t = None
         self._invalid_since = None  # arrival time of the first invalid frame of the current gap
         self._t0 = None
@@ -205,6 +209,8 @@ class IBVSPID:
             self._X = (u, v)
             self._new_frame = True
             self._last_valid_t = t_s
+            if self._invalid_since is not None:
+                self._restart = True  # the first valid frame after a gap: never difference across it
             self._invalid_since = None
         else:
             self.n_invalid += 1
@@ -244,6 +250,9 @@ class IBVSPID:
         I_prev = self._I
         if not gap:
             if self._new_frame:
+                if self._restart:
+                    self.filter.reset()  # restarts at rest on this frame: ϑ = 0, no kick from the gap
+                    self._restart = False
                 self._vt = self.filter.update2(Y1, Y2)
                 self._new_frame = False
             if self._g3 != 0.0:

@@ -20,7 +20,7 @@ from typing import Callable
 
 import numpy as np
 
-from vsbase.errors import ParameterError, SimulationDiverged
+from vsbase.errors import ParameterError, RunInterrupted, SimulationDiverged
 from vsbase.params import check_choice, check_multiple, check_nonnegative, check_positive
 from vservo.encoders import EncoderReader
 from vservo.interfaces import Controller, Measurement, Plant, Sensor
@@ -150,6 +150,9 @@ def run_loop(plant: Plant, controller: Controller, sensor: Sensor | None, option
             nxt = N if N < nxt else nxt
             plant.step(ctl.tau, nxt - tick)
             tick = nxt
+    except KeyboardInterrupt:  # Ctrl-C: a fault like any other, the log up to here is kept
+        result.error = RunInterrupted(f"interrupted by the user at t = {tick * h:.4f} s")
+        result.events.append({"t_s": tick * h, "kind": "interrupted", "detail": "Ctrl-C"})
     except Exception as exc:  # noqa: BLE001 - stored, the caller decides (the log is kept)
         result.error = exc
         result.events.append({"t_s": tick * h, "kind": "error", "detail": f"{type(exc).__name__}: {exc}"})

@@ -23,12 +23,12 @@ from typing import Any, Callable
 
 import numpy as np
 
-from vsbase.errors import ParameterError, VServoError
+from vsbase.errors import ParameterError, RunInterrupted, VServoError
 from vsbase.params import dump_toml, to_mapping
 from vservo.experiment import Experiment, Setup
 from vservo.loop import RunResult, run_loop
 
-EXIT_OK, EXIT_INVALID, EXIT_REFUSED, EXIT_FAULT = 0, 2, 3, 4
+EXIT_OK, EXIT_INVALID, EXIT_REFUSED, EXIT_FAULT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
 
 @dataclass
@@ -62,6 +62,30 @@ def prepare_out_dir(out_dir: str | Path, what: str = "--out") -> Path:
     except OSError as exc:
         raise ParameterError(f"{what} {str(out)!r} cannot be created: {exc.strerror or exc}") from None
     return out
+
+
+RUN_FILES = ("config.toml", "summary.json", "log.csv", "log.npz", "events.csv", "camera.mp4",
+             "camera.frames.csv", "camera_raw.avi", "camera_raw.frames.csv")
+
+
+def clear_previous_run(out: Path, force: bool) -> None:
+    """Refuse to mix a new run into ``out`` holding an earlier one, unless ``force`` (then its files go).
+
+    A directory whose run was refused by the certificate may be reused without ``force``."""
+    summary = out / "summary.json"
+    if not summary.exists():
+        return
+    try:
+        refused = json.loads(summary.read_text()).get("status") == "refused"
+    except (OSError, ValueError):
+        refused = False
+    if not force and not refused:  # a refused run left only its certificate: nothing to lose
+        raise ParameterError(f"--out {str(out)!r} is not allowed: it holds an earlier run (summary.json); "
+                             "give another directory, or --force to replace that run")
+    for name in RUN_FILES:
+        (out / name).unlink(missing_ok=True)
+    for png in out.glob("*.png"):
+        png.unlink()
 
 
 def event_counts(events: list[dict]) -> dict[str, int]:
@@ -174,4 +198,5 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
     write_json(out / "summary.json", summary)
     if err is not None and not isinstance(err, VServoError):
         raise err
-    return Outcome(EXIT_OK if err is None else EXIT_FAULT, summary, out, result)
+    code = EXIT_OK if err is None else EXIT_INTERRUPTED if isinstance(err, RunInterrupted) else EXIT_FAULT
+    return Outcome(code, summary, out, result)

@@ -184,3 +184,29 @@ def test_protocol_conformance():
     ctrl, _, _ = make()
     assert isinstance(ctrl, Controller)
     assert len(ctrl.log_values()) == len(ctrl.log_columns)
+
+
+def test_filter_restarts_after_a_gap_instead_of_differencing_across_it():
+    # a 20 ms gap during which the feature moved 10 px: the first valid frame after it must not
+    # read 10 px in one frame period (a ≈ 2e6 px/s² kick), it restarts the filter at rest
+    model = PointMassRobot()
+    cam = PlanarCamera(h_px_per_m=1000.0, theta_rad=0.0, handedness=1, c_px=(64.0, 64.0))
+    ctrl = IBVSPID(IBVSPIDGains(), model, cam, ConstantReference((64.0, 64.0)), frame_period_s=1e-3)
+    ctrl.reset()
+    t = 0.0
+    for k in range(10):
+        t = k * 1e-3
+        ctrl.measure(t, Measurement(t, np.array([60.0, 64.0]), True))
+        ctrl.step(t, np.zeros(3), np.zeros(3))
+    for k in range(10, 30):
+        t = k * 1e-3
+        ctrl.measure(t, Measurement(t, np.array([np.nan, np.nan]), False, "occluded"))
+        ctrl.step(t, np.zeros(3), np.zeros(3))
+    t = 0.030
+    ctrl.measure(t, Measurement(t, np.array([50.0, 64.0]), True))
+    ctrl.step(t, np.zeros(3), np.zeros(3))
+    np.testing.assert_allclose(ctrl.velocity_estimate, 0.0, atol=1e-9)
+    t = 0.031
+    ctrl.measure(t, Measurement(t, np.array([50.1, 64.0]), True))
+    ctrl.step(t, np.zeros(3), np.zeros(3))
+    assert ctrl.velocity_estimate[0] != 0.0  # and the next frame differences normally

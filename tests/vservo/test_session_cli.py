@@ -185,3 +185,32 @@ def test_sweep_on_dask_local_cluster(tmp_path):
                      scheduler=cluster.scheduler_address)
     assert [r["exit_code"] for r in rows] == [0, 0]
     assert (tmp_path / "d" / "sweep.csv").exists()
+
+
+def test_ctrl_c_keeps_the_log_and_exits_130(tmp_path):
+    from vservo.session import execute
+
+    class Interrupting(StubExperiment):
+        def build(self, cfg):
+            setup = super().build(cfg)
+            ctrl = ScriptedController(lambda t: [0.1, 0.0], fail_at_s=0.03, error=KeyboardInterrupt())
+            setup.controller = ctrl
+            return setup
+
+    exp = Interrupting()
+    o = execute(exp, exp.default_config(), tmp_path / "r", progress=False, echo=lambda s: None)
+    assert o.exit_code == 130
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert s["status"] == "fault" and "RunInterrupted" in s["error"]
+    assert o.result.log.n_rows == 30 and (tmp_path / "r" / "log.csv").exists()
+    assert any(e["kind"] == "interrupted" for e in s["events"])
+
+
+def test_out_holding_an_earlier_run_needs_force(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert cli.main(["run", "stub-point-mass", "--out", str(out)]) == 0
+    (out / "stale.png").write_text("old figure")
+    assert cli.main(["run", "stub-point-mass", "--out", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert cli.main(["run", "stub-point-mass", "--out", str(out), "--force"]) == 0
+    assert not (out / "stale.png").exists() and (out / "summary.json").exists()
