@@ -88,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(p)
     p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: all cores)")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run on a Dask distributed cluster at ADDRESS instead (pip install 'vservo[dask]')")
+                   help="run on a Dask distributed cluster at ADDRESS instead (needs dask[distributed])")
     p.add_argument("--out", metavar="DIR", help="sweep directory (default runs/sweep-<name>-<timestamp>/)")
     p.add_argument("--uncertified", action="store_true", help="run points the certificate refuses")
 

@@ -151,7 +151,8 @@ def _run_dask(address: str, args: list[tuple], t0: float) -> list[dict[str, Any]
     try:
         from distributed import Client, as_completed as dask_completed
     except ImportError:
-        raise ParameterError(f"--scheduler {address!r} needs Dask: pip install 'vservo[dask]'") from None
+        raise ParameterError(f"--scheduler {address!r} needs Dask: pip install 'dask[distributed]' "
+                             "(the project's dask extra)") from None
     try:
         client = Client(address, timeout="10s")
     except (OSError, TimeoutError) as exc:
