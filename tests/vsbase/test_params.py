@@ -98,3 +98,9 @@ def test_toml_round_trip(duration, seed, a, fps, lat, mirrored):
     text = dump_toml(to_mapping(cfg), header="resolved")
     back = from_mapping(Cfg, tomllib.loads(text))
     assert back == cfg  # floats are written with repr(): exact round trip
+
+
+def test_toml_strings_with_control_characters_round_trip():
+    # found by the configuration fuzzer: a source path with \x1f made config.toml unreadable
+    for text in ["a\x1fb", 'q"\\x\n\ty\r', "é\x7f", ""]:
+        assert tomllib.loads(dump_toml({"s": text}))["s"] == text
