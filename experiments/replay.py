@@ -35,29 +35,6 @@ from vservo.session import prepare_out_dir, write_json
 
 
 @dataclass(frozen=True)
-class TrackerConfig:
-    """Tracker options (:class:`camera.TrackerParams`): a bright marker on a dark background by default."""
-
-    polarity: str = "bright"
-    threshold_mode: str = "fixed"
-    threshold: int = 128
-    min_area_px: float = 4.0
-    max_area_px: float = 5000.0
-    roi_half_px: int = 16
-
-    def __post_init__(self) -> None:
-        check_choice("tracker.polarity", self.polarity, ("bright", "dark"))
-        check_choice("tracker.threshold_mode", self.threshold_mode, ("fixed", "otsu"))
-        check_int("tracker.threshold", self.threshold, 1, 254)
-        check_positive("tracker.min_area_px", self.min_area_px)
-        check_positive("tracker.max_area_px", self.max_area_px)
-        if self.max_area_px < self.min_area_px:
-            raise ParameterError(f"tracker.max_area_px = {self.max_area_px!r} is not allowed: expected >= "
-                                 f"tracker.min_area_px = {self.min_area_px!r}")
-        check_int("tracker.roi_half_px", self.roi_half_px, 2, 4096)
-
-
-@dataclass(frozen=True)
 class ReplayControllerConfig:
     """The law run open loop on the features; ``robot = "none"``: tracking only."""
 
@@ -86,7 +63,7 @@ class ReplayConfig:
 
     source: str = ""
     fps: float | None = None
-    tracker: TrackerConfig = TrackerConfig()
+    tracker: TrackerParams = TrackerParams()  #: the tracker's own parameters (camera.TrackerParams)
     controller: ReplayControllerConfig = ReplayControllerConfig()
     reference: SquareReferenceConfig = SquareReferenceConfig()
 
@@ -113,10 +90,7 @@ class ReplayExperiment(Experiment):
         out = Path(out_dir)
         if out.exists() and not out.is_dir():  # before the (possibly long) tracking
             prepare_out_dir(out)
-        t = cfg.tracker
-        tracker = Tracker(TrackerParams(polarity=t.polarity, threshold_mode=t.threshold_mode,
-                                        threshold=t.threshold, min_area_px=t.min_area_px,
-                                        max_area_px=t.max_area_px, roi_half_px=t.roi_half_px))
+        tracker = Tracker(cfg.tracker)
         src = open_source(cfg.source, fps=cfg.fps)
         try:
             table = track_source(src, tracker)

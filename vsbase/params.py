@@ -16,6 +16,7 @@ import dataclasses
 import difflib
 import math
 import numbers
+import re
 import tomllib
 import types
 import typing
@@ -221,6 +222,9 @@ def _coerce(name: str, value: Any, tp: Any) -> Any:
     return value
 
 
+_FIELD_RE = re.compile(r"(?<![\w./\[])([A-Za-z_]\w*)(?= = )")
+
+
 def from_mapping(cls: type, mapping: Mapping[str, Any], *, base: Any = None, prefix: str = "") -> Any:
     """Build the dataclass ``cls`` from a (nested) mapping.
 
@@ -252,8 +256,10 @@ def from_mapping(cls: type, mapping: Mapping[str, Any], *, base: Any = None, pre
     try:
         return cls(**kwargs)
     except ParameterError as exc:
-        if prefix and not str(exc).startswith(prefix):
-            raise ParameterError(f"{prefix}{exc}") from None
+        if prefix:  # the class names its own fields bare: give them the dotted key the user wrote
+            msg = _FIELD_RE.sub(lambda m: prefix + m.group(1) if m.group(1) in fields else m.group(0), str(exc))
+            if msg != str(exc) or not msg.startswith(prefix):
+                raise ParameterError(msg if msg.startswith(prefix) else f"{prefix}{msg}") from None
         raise
     except TypeError as exc:  # a required field is missing
         raise ParameterError(f"{prefix.rstrip('.') or cls.__name__}: {exc}") from None

@@ -104,3 +104,21 @@ def test_toml_strings_with_control_characters_round_trip():
     # found by the configuration fuzzer: a source path with \x1f made config.toml unreadable
     for text in ["a\x1fb", 'q"\\x\n\ty\r', "é\x7f", ""]:
         assert tomllib.loads(dump_toml({"s": text}))["s"] == text
+
+
+def test_nested_messages_name_every_field_by_its_dotted_key():
+    @dataclasses.dataclass(frozen=True)
+    class Area:
+        lo: float = 1.0
+        hi: float = 2.0
+
+        def __post_init__(self):
+            if self.hi < self.lo:
+                raise ParameterError(f"hi = {self.hi!r} is not allowed: expected >= lo = {self.lo!r}")
+
+    @dataclasses.dataclass(frozen=True)
+    class Outer:
+        area: Area = Area()
+
+    with pytest.raises(ParameterError, match=r"^area\.hi = 0\.5 is not allowed: expected >= area\.lo = 1\.0$"):
+        override(Outer(), {"area.hi": "0.5"})
