@@ -25,7 +25,7 @@ from experiments import plots
 from experiments.config import SquareReferenceConfig
 from vsbase.errors import ParameterError, VServoError
 from vsbase.measurement import Measurement
-from vsbase.params import check_choice, check_int, check_nonnegative, check_positive, check_range
+from vsbase.params import check_choice, check_nonnegative, check_positive, check_range
 from vsbase.planar import PlanarCamera
 from vservo.experiment import Experiment
 from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions

@@ -39,12 +39,12 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
 
 from vsbase.errors import ConfigurationRefused, ParameterError
+from vsbase.jsonable import jsonable
 from vsbase.planar import PlanarCamera
 from vservo.certificate_sampled import loop_monodromy, schedule, spectral_radius
 from vservo.filters import DEFAULT_METHOD, check_method
@@ -267,23 +267,6 @@ def gravity_stiffness(model, p, delta: float = 1e-6) -> np.ndarray:
 # ----------------------------------------------------------------------------- certificate
 
 
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        v = float(x)
-        return v if math.isfinite(v) else ("inf" if v > 0 else "-inf" if v < 0 else "nan")
-    return x
-
-
 @dataclass
 class Certificate:
     """Result of :func:`certify`.
@@ -308,7 +291,8 @@ class Certificate:
 
     def to_dict(self) -> dict:
         """JSON-serialisable dict (non-finite numbers as the strings "inf"/"nan")."""
-        return _jsonable({"certified": self.certified, "conditions": self.conditions, "info": self.info})
+        return jsonable({"certified": self.certified, "conditions": self.conditions, "info": self.info},
+                        nonfinite="string")
 
     def to_json(self, **kw) -> str:
         return json.dumps(self.to_dict(), allow_nan=False, **kw)

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import time
 from dataclasses import dataclass
 from datetime import datetime
@@ -24,6 +23,7 @@ from typing import Any, Callable
 import numpy as np
 
 from vsbase.errors import ParameterError, RunInterrupted, VServoError
+from vsbase.jsonable import jsonable
 from vsbase.params import dump_toml, to_mapping
 from vservo.experiment import Experiment, Setup
 from vservo.loop import RunResult, run_loop
@@ -96,25 +96,8 @@ def event_counts(events: list[dict]) -> dict[str, int]:
     return counts
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.floating, float)):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (np.bool_,)):
-        return bool(value)
-    return value
-
-
 def write_json(path: Path, data: dict) -> None:
-    path.write_text(json.dumps(_jsonable(data), indent=2) + "\n")
+    path.write_text(json.dumps(jsonable(data), indent=2) + "\n")
 
 
 def write_events(path: Path, events: list[dict]) -> None:

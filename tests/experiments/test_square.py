@@ -6,8 +6,6 @@ import json
 import numpy as np
 import pytest
 
-import robots
-from vservo.runlog import RunLog
 
 
 def test_square_converges_before_each_switch(run_exp):
