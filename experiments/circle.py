@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 import robots
+from robots import FiveBarParams
 from experiments import plots
 from experiments.config import check_common
 from experiments.metrics import circle_metrics
@@ -106,6 +107,7 @@ class CircleConfig:
     trajectory: TrajectoryConfig = TrajectoryConfig()
     controller: CTCConfig = CTCConfig()
     robot: CircleRobotConfig = CircleRobotConfig()
+    model: FiveBarParams = FiveBarParams()  #: seed 000's Tables 1 and 2 (friction from ``robot``)
 
     def __post_init__(self) -> None:
         check_common(self.duration_s, self.seed, self.physics_dt_s, self.control_dt_s)
@@ -133,8 +135,7 @@ class CircleExperiment(Experiment):
 
     def build(self, cfg: CircleConfig) -> Setup:
         cfg = self.finalize(cfg)
-        base = robots.five_bar()
-        params = base.params
+        params = cfg.model
         if cfg.robot.friction:
             params = dataclasses.replace(params, viscous_Nms=cfg.robot.viscous_Nms, coulomb_Nm=cfg.robot.coulomb_Nm)
         model = robots.five_bar(params)

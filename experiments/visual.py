@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 import robots
+from robots import FiveBarParams, ThreeRRRParams
 from experiments import plots
 from camera import TrackerParams
 from experiments.config import (CameraConfig, FaultConfig, IBVSConfig, RobotConfig, SquareReferenceConfig,
@@ -52,6 +53,7 @@ class SquareConfig:
     reference: SquareReferenceConfig = SquareReferenceConfig()
     robot: RobotConfig = RobotConfig()
     faults: FaultConfig = FaultConfig()
+    model: ThreeRRRParams = ThreeRRRParams()  #: the robot's parameter set (DESIGN.md §3 defaults)
 
     def __post_init__(self) -> None:
         check_common(self.duration_s, self.seed, self.physics_dt_s, self.control_dt_s)
@@ -63,15 +65,14 @@ class SquareFiveBarConfig(SquareConfig):
     """Configuration of ``vservo run square-fivebar`` (gravity compensation on by default)."""
 
     controller: IBVSConfig = IBVSConfig(gravity_compensation=True)
+    model: FiveBarParams = FiveBarParams()  #: seed 000's Tables 1 and 2
 
 
-def _model(kind: str, robot_cfg: RobotConfig):
-    base = robots.three_rrr() if kind == "three_rrr" else robots.five_bar()
-    if not robot_cfg.friction:
-        return base
-    params = dataclasses.replace(base.params, viscous_Nms=robot_cfg.viscous_Nms,
-                                 coulomb_Nm=robot_cfg.coulomb_Nm)
-    return robots.three_rrr(params) if kind == "three_rrr" else robots.five_bar(params)
+def _model(params, robot_cfg: RobotConfig):
+    """The robot model of ``params``; with ``robot.friction`` on, its friction is ``robot``'s."""
+    if robot_cfg.friction:
+        params = dataclasses.replace(params, viscous_Nms=robot_cfg.viscous_Nms, coulomb_Nm=robot_cfg.coulomb_Nm)
+    return robots.three_rrr(params) if isinstance(params, ThreeRRRParams) else robots.five_bar(params)
 
 
 def _region(planar, center_px, half_px: float, n: int = 5) -> tuple[np.ndarray, np.ndarray]:
@@ -134,10 +135,9 @@ class SquareExperiment(Experiment):
     description = ("seed 001: 3-RRR under IBVS-PID, 128×128 camera at 500 frames/s, 16 px square "
                    "references at 0.2 Hz")
     config_cls = SquareConfig
-    robot_kind = "three_rrr"
 
     def build(self, cfg: SquareConfig) -> Setup:
-        model = _model(self.robot_kind, cfg.robot)
+        model = _model(cfg.model, cfg.robot)
         p0 = model.workspace_center()
         q0 = model.home()
         plant = model.plant(physics_dt_s=cfg.physics_dt_s,
@@ -238,4 +238,3 @@ class SquareFiveBarExperiment(SquareExperiment):
     description = ("IBVS-PID on the five-bar in the vertical plane (gravity; gravity compensation "
                    "on by default), the same camera and square references")
     config_cls = SquareFiveBarConfig
-    robot_kind = "five_bar"

@@ -222,7 +222,7 @@ def _coerce(name: str, value: Any, tp: Any) -> Any:
     return value
 
 
-_FIELD_RE = re.compile(r"(?<![\w./\[])([A-Za-z_]\w*)(?= = )")
+_FIELD_RE = re.compile(r"(?<![\w./\[])([A-Za-z_]\w*)(?![\w(])")  # a bare identifier
 
 
 def from_mapping(cls: type, mapping: Mapping[str, Any], *, base: Any = None, prefix: str = "") -> Any:

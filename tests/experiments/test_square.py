@@ -100,3 +100,14 @@ def test_handedness_mismatch_is_refused(run_exp):
     from vsbase.errors import ConfigurationRefused
     with pytest.raises(ConfigurationRefused, match="handedness"):
         run_exp("square", ["duration_s=0.5", "camera.handedness_error=true"])
+
+
+def test_robot_parameters_are_configurable_and_reach_the_certificate(run_exp):
+    # heavier distal links (0.2 kg instead of 0.08) raise λM(M) past what h = 1800 px/m certifies
+    heavy = run_exp("square", ["duration_s=0.2", "model.m_distal_kg=0.2"], sub="heavy")
+    assert heavy.exit_code == 3
+    info = heavy.summary["certificate"]["info"]
+    assert "m_distal_kg = 0.2" in (heavy.out_dir / "config.toml").read_text()
+    base = run_exp("square", ["duration_s=0.2"], sub="base").summary["certificate"]["info"]
+    assert info["lambda_max_M_kg"] > 1.5 * base["lambda_max_M_kg"]
+    assert info["h_min_lyapunov_px_per_m"] > 1800.0 > base["h_min_lyapunov_px_per_m"]
