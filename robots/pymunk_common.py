@@ -154,6 +154,7 @@ class PymunkPlant:
         # raw cffi body handles must not outlive their Body wrappers (pymunk frees a body's
         # constraints through the wrapper's handles): drop them before the old wrappers go
         self._cbodies = ()
+        self._teardown()
         self._space = pymunk.Space()
         self._space.iterations = self.options.iterations
         self._space.gravity = (0.0, -self._gravity)
@@ -162,6 +163,34 @@ class PymunkPlant:
         self._ee = None
         self._n_substeps = 0
         return self._space
+
+    def _teardown(self) -> None:
+        """Empty the current space before it is dropped.
+
+        Left to the garbage collector, pymunk 7 may free a space and its constraints
+        in an order that removes a constraint twice, and Chipmunk aborts the process
+        ("Cannot remove a constraint that was not added to the space"). Removing
+        every constraint and body first leaves nothing for the finalisers to undo."""
+        space = getattr(self, "_space", None)
+        if space is None:
+            return
+        self._cspace = None
+        if space.constraints:
+            space.remove(*space.constraints)
+        if space.bodies:
+            space.remove(*space.bodies)
+        self._space = None
+
+    def close(self) -> None:
+        """Release the pymunk space (the plant cannot step until the next :meth:`reset`)."""
+        self._cbodies = ()
+        self._teardown()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown: pymunk may already be gone
+            pass
 
     def _pivot(self, a: pymunk.Body, anchor_a, b: pymunk.Body, anchor_b) -> None:
         j = pymunk.PivotJoint(a, b, anchor_a, anchor_b)
