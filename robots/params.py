@@ -61,9 +61,12 @@ class FiveBarParams:
     viscous_Nms, coulomb_Nm, coulomb_velocity_scale_rad_s : float
         Active-joint friction ``τ_f = b·ω + c·tanh(ω/ω_s)`` [N·m]; default 0
         (passive joints are frictionless).
-    working_mode : (int, int)
+    working_mode : (int, int) or None
         IK branch of each leg: the signs of sin(θ3−θ2) and sin(θ4−θ5).  (1, −1)
         is the mode reached from θ2 = 0°, θ5 = 180° with P above the crank tips.
+        None (the default) takes the legs of the assembly mode's home: (1, −1) for
+        ``assembly_mode = 1``, (−1, 1) for the hanging mode, so that IK, FK and the
+        task-space terms describe the same configuration.
     assembly_mode : int
         FK branch: sign of sin(θ3−θ4).  +1 = P above the line joining the crank
         tips (working mode), −1 = the hanging assembly mode.
@@ -98,7 +101,7 @@ class FiveBarParams:
     viscous_Nms: float = 0.0
     coulomb_Nm: float = 0.0
     coulomb_velocity_scale_rad_s: float = 0.01
-    working_mode: tuple[int, int] = (1, -1)
+    working_mode: tuple[int, int] | None = None
     assembly_mode: int = 1
     singular_tol: float = 1e-6
 
@@ -116,13 +119,14 @@ class FiveBarParams:
         check_choice("quadrature", self.quadrature, (1, 2, 4))
         check_nonnegative("rotor_inertia_kgm2", self.rotor_inertia_kgm2)
         _check_friction(self)
-        wm = tuple(self.working_mode)
+        check_choice("assembly_mode", self.assembly_mode, (1, -1))
+        wm = ((1, -1) if self.assembly_mode == 1 else (-1, 1)) if self.working_mode is None \
+            else tuple(self.working_mode)
         if len(wm) != 2:
             raise ParameterError(f"working_mode = {self.working_mode!r} is not allowed: expected two signs (±1, ±1)")
         for k, s in zip(("working_mode[0]", "working_mode[1]"), wm):
             check_choice(k, s, (1, -1))
         object.__setattr__(self, "working_mode", wm)
-        check_choice("assembly_mode", self.assembly_mode, (1, -1))
         check_positive("singular_tol", self.singular_tol)
         # the loop must close somewhere: the crank-tip distance ranges over
         # [|L1 - L2 - L5|, L1 + L2 + L5] (circle sums), the couplers span [|L3-L4|, L3+L4]

@@ -97,9 +97,10 @@ def check_int(name: str, value: Any, lo: int | None = None, hi: int | None = Non
 
 
 def check_choice(name: str, value: Any, choices: typing.Iterable[Any]) -> Any:
-    """One of ``choices``."""
+    """One of ``choices`` (a bool is not taken for 1 or 0 unless the choices are bools)."""
     choices = tuple(choices)
-    if value not in choices:
+    bool_mismatch = isinstance(value, bool) and not any(isinstance(c, bool) for c in choices)
+    if bool_mismatch or value not in choices:
         raise ParameterError(
             f"{name} = {value!r} is not allowed: expected one of {', '.join(map(repr, choices))}")
     return value
@@ -222,7 +223,9 @@ def _coerce(name: str, value: Any, tp: Any) -> Any:
     return value
 
 
-_FIELD_RE = re.compile(r"(?<![\w./\[])([A-Za-z_]\w*)(?![\w(])")  # a bare identifier
+# a bare field name as code writes it: followed by " =" or "[", or an identifier with "_" or a digit
+# (never an English word such as the gain "a" in "expected a finite number")
+_FIELD_RE = re.compile(r"(?<![\w./\[])([A-Za-z_]\w*(?=\s=|\[)|[A-Za-z]\w*[_\d]\w*)(?![\w(])")
 
 
 def from_mapping(cls: type, mapping: Mapping[str, Any], *, base: Any = None, prefix: str = "") -> Any:

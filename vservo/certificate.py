@@ -362,8 +362,9 @@ def _context(model, region_points, true_cam, est, frame_period_s, latency_s, con
         Kgs = [gravity_stiffness(model, p) for p in pts]
         if all(np.allclose(K, 0.0) for K in Kgs):
             Kgs = [None] * len(pts)
-    ext = pts.max(axis=0) - pts.min(axis=0)
-    halfwidth_px = 0.5 * float(ext.min()) * true_cam.h_px_per_m
+    img = true_cam.to_image(pts)  # the region's extent as the camera sees it (rotation-free)
+    ext = img.max(axis=0) - img.min(axis=0)
+    halfwidth_px = 0.5 * float(ext.min())
     rot_err = math.remainder(est.theta_rad - true_cam.theta_rad, 2 * math.pi)
     return {
         "region_points_m": pts.tolist(), "n_points": len(pts), "region_halfwidth_px": halfwidth_px,

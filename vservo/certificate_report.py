@@ -43,7 +43,11 @@ def format_certificate(cert) -> str:
         rel = "<" if c["kind"] == "sampled" else ">"
         if c["kind"] == "camera":
             rel = "=="
-        lines.append(f"    [{mark}] {name}: {_fmt(c['value'])} {rel} {_fmt(c['threshold'])}  — {c['description']}")
+        if c["kind"] == "info":  # reported, not required (no error to cover was asked for)
+            lines.append(f"    [INFO] {name}: {_fmt(c['value'])}  — {c['description']}")
+        else:
+            lines.append(f"    [{mark}] {name}: {_fmt(c['value'])} {rel} {_fmt(c['threshold'])}  — "
+                         f"{c['description']}")
         if name == "sampled_data_stable":
             lines[-1] = lines[-1].replace(f"{_fmt(c['value'])} <", f"{c['value']:.8g} <", 1)
             lines.append(f"           margin 1 − ρ = {_fmt(c.get('margin'))} over {_fmt(c.get('hyperperiod_s'))} s; "

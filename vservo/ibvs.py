@@ -267,11 +267,11 @@ class IBVSPID:
             ux = g1 * Y1 + g2 * vt[0] + g3 * I[0]
             uy = g1 * Y2 + g2 * vt[1] + g3 * I[1]
         tau, smin, damped = torque_map_rows(rows, ux, uy, opts.damping_threshold)
-        if opts.anti_windup and self._I is not I_prev:
-            if any(abs(t) > tm for t, tm in zip(tau, self._tau_max)):
-                self._I = I_prev
         if opts.gravity_compensation:
             tau = [t + gi for t, gi in zip(tau, self._gravity(q))]
+        if opts.anti_windup and self._I is not I_prev:  # the total torque is what saturates
+            if any(abs(t) > tm for t, tm in zip(tau, self._tau_max)):
+                self._I = I_prev
         self._u_last = (ux, uy)
         self._log = (ref[0], ref[1], Y1, Y2, vt[0], vt[1], self._I[0], self._I[1], ux, uy, smin, float(damped),
                      0.0 if gap else 1.0)

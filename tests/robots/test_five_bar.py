@@ -183,3 +183,14 @@ def test_workspace_map_marks_reach_and_conditioning(fb):
     assert np.all(wm.cond[wm.reachable] >= 1.0)
     assert np.all(np.isnan(wm.cond[~wm.reachable]))
 
+
+
+@pytest.mark.parametrize("assembly", [1, -1])
+def test_home_is_the_ik_of_its_own_point_in_both_assembly_modes(assembly):
+    # the task-space terms go through ik(p): they must describe the configuration the plant is in
+    fb = robots.five_bar(FiveBarParams(assembly_mode=assembly))
+    q = fb.home()
+    np.testing.assert_allclose(fb.ik(fb.fk(q)), q, atol=1e-12)
+    M_q = fb.mass_matrix(q)
+    Jinv = fb.actuation_jacobian(q)
+    np.testing.assert_allclose(fb.task_mass_matrix(fb.fk(q)), Jinv.T @ M_q @ Jinv, rtol=1e-9)

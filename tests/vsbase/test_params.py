@@ -122,3 +122,13 @@ def test_nested_messages_name_every_field_by_its_dotted_key():
 
     with pytest.raises(ParameterError, match=r"^area\.hi = 0\.5 is not allowed: expected >= area\.lo = 1\.0$"):
         override(Outer(), {"area.hi": "0.5"})
+
+
+def test_dotted_renaming_leaves_english_words_alone():
+    # the gain ``a`` must not turn "expected a finite number" into "expected controller.a finite number"
+    with pytest.raises(ParameterError) as e:
+        override(Cfg(), {"controller.a": "inf"})
+    assert str(e.value) == "controller.a = inf is not allowed: expected a finite number"
+    with pytest.raises(ParameterError, match=r"^quadrature = True is not allowed"):
+        from vsbase.params import check_choice
+        check_choice("quadrature", True, (1, 2, 4))  # a bool is not the integer 1

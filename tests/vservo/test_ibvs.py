@@ -210,3 +210,21 @@ def test_filter_restarts_after_a_gap_instead_of_differencing_across_it():
     ctrl.measure(t, Measurement(t, np.array([50.1, 64.0]), True))
     ctrl.step(t, np.zeros(3), np.zeros(3))
     assert ctrl.velocity_estimate[0] != 0.0  # and the next frame differences normally
+
+
+def test_anti_windup_counts_gravity_compensation_in_the_saturation_test():
+    # the IBVS torque alone is inside the limit, gravity compensation pushes the total past it:
+    # the runner clips the total, so the integral must freeze
+    g = np.array([1.68, -1.68, 0.0])
+    robot = PointMassRobot(g=g)
+    cam = PlanarCamera(h_px_per_m=1000.0, theta_rad=0.0, handedness=1, c_px=(64.0, 64.0))
+    opts = IBVSPIDOptions(anti_windup=True, tau_max_Nm=(1.7, 1.7, 1.7), gravity_compensation=True)
+    ctrl = IBVSPID(IBVSPIDGains(), robot, cam, ConstantReference((70.0, 64.0)), frame_period_s=1e-3,
+                   options=opts)
+    ctrl.reset()
+    for k in range(5):
+        t = k * 1e-3
+        ctrl.measure(t, Measurement(t, np.array([64.0, 64.0]), True))
+        tau = ctrl.step(t, np.zeros(3), np.zeros(3))
+    assert np.max(np.abs(tau) - 1.7) > 0.0  # saturating in total
+    np.testing.assert_array_equal(ctrl.integral, 0.0)  # so no increment was kept
