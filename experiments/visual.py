@@ -22,7 +22,7 @@ from experiments.config import (CameraConfig, FaultConfig, IBVSConfig, RobotConf
                                 check_common, check_timing, config_keys)
 from experiments.metrics import square_metrics
 from experiments.scene import CameraVideo, SceneSensor, estimate_of, make_camera, make_sensor
-from vsbase.errors import ParameterError, UnreachablePoint, SingularConfiguration
+from vsbase.errors import ConfigurationRefused, ParameterError, SingularConfiguration, UnreachablePoint
 from vservo.certificate import certify
 from vservo.experiment import Experiment, Setup
 from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
@@ -173,6 +173,11 @@ class SquareExperiment(Experiment):
                                  anti_windup=c.anti_windup,
                                  tau_max_Nm=tuple(float(t) for t in plant.tau_max_Nm),
                                  gravity_compensation=c.gravity_compensation)
+        if est.handedness != true_planar.handedness:  # never run, even --uncertified: it always diverges
+            raise ConfigurationRefused(
+                f"camera.handedness_error = true: the controller assumes image handedness {est.handedness} "
+                f"but the camera's is {true_planar.handedness}; with a mirrored R̂ the IBVS loop diverges for "
+                "every rotation estimate (DESIGN.md §2)", certificate=cert)
         ctrl = IBVSPID(gains, model, est, ref, control_dt_s=cfg.control_dt_s, frame_period_s=frame_period,
                        options=options, true_camera=true_planar)
         with config_keys(_KEYS, "camera/faults"):

@@ -240,8 +240,15 @@ class PymunkPlant:
                 taus = [float(t) for t in (tau_Nm.tolist() if type(tau_Nm) is np.ndarray else tau_Nm)]
             except (TypeError, ValueError):
                 taus = []
-        if len(taus) != self.n_active:
-            raise ParameterError(f"tau_Nm = {tau_Nm!r} is not allowed: expected {self.n_active} torques [N·m]")
+        if len(taus) != self.n_active or not all(math.isfinite(t) for t in taus):
+            raise ParameterError(f"tau_Nm = {tau_Nm!r} is not allowed: expected {self.n_active} finite "
+                                 "torques [N·m]")
+        if type(n_substeps) is not int:
+            n_substeps = check_int("n_substeps", n_substeps, lo=1)
+        elif n_substeps < 1:
+            raise ParameterError(f"n_substeps = {n_substeps!r} is not allowed: expected an integer >= 1")
+        if self._space is None:
+            raise ParameterError("the plant is closed: call reset() before step()")
         if self.options.saturate:
             m = self._tau_max
             taus = [m if t > m else (-m if t < -m else t) for t in taus]

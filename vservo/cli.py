@@ -81,7 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="run a grid of configurations in parallel, one directory per point",
                        description="Run the Cartesian product of --grid values; writes one run directory "
-                       "per point and sweep.csv (grid values, status, metrics) into --out.")
+                       "per point and sweep.csv (grid values, status, metrics) into --out. A failing point "
+                       "is recorded and the sweep goes on; the exit code is then 4.")
     p.add_argument("name", help="experiment name")
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="values of one configuration key; repeat for more axes")
@@ -176,10 +177,12 @@ def _cmd_sweep(args) -> int:
     rows = sweep(args.name, args.grid, out, sets=args.sets, config_file=args.config,
                  workers=args.workers, scheduler=args.scheduler, uncertified=args.uncertified)
     failed = [r for r in rows if r.get("exit_code") not in (0, 3)]
-    print(f"{len(rows)} points, {len(failed)} failed; table in {out / 'sweep.csv'}")
+    refused = sum(r.get("exit_code") == 3 for r in rows)
+    print(f"{len(rows)} points, {len(failed)} failed, {refused} refused by the certificate; "
+          f"table in {out / 'sweep.csv'}")
     for r in failed:
         print(f"  point {r['point']} ({r['dir']}): {r.get('error')}")
-    return EXIT_OK
+    return EXIT_FAULT if failed else EXIT_OK
 
 
 def _cmd_bench(args) -> int:

@@ -115,7 +115,7 @@ def check_handedness(estimate: PlanarCamera, true_camera: PlanarCamera) -> None:
         raise ConfigurationRefused(
             f"camera estimate handedness = {estimate.handedness} differs from the camera's "
             f"{true_camera.handedness}: with a mirrored R̂ the IBVS loop diverges for every rotation "
-            "estimate (DESIGN.md §2); fix camera_estimate.handedness")
+            "estimate (DESIGN.md §2); give the controller an estimate with the camera's handedness")
 
 
 class IBVSPID:

@@ -22,7 +22,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from vsbase.errors import ParameterError, RunInterrupted, VServoError
+from vsbase.errors import ConfigurationRefused, ParameterError, RunInterrupted, VServoError
 from vsbase.jsonable import jsonable
 from vsbase.params import dump_toml, to_mapping
 from vservo.experiment import Experiment, Setup
@@ -108,6 +108,11 @@ def write_events(path: Path, events: list[dict]) -> None:
             writer.writerow([format(e["t_s"], ".6f"), e["kind"], e.get("detail", "")])
 
 
+def _write_config(out: Path, exp: Experiment, cfg: Any) -> None:
+    (out / "config.toml").write_text(dump_toml(
+        to_mapping(cfg), header=f"vservo run {exp.name}: fully resolved configuration"))
+
+
 def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = False,
             uncertified: bool = False, progress: bool | None = None,
             echo: Callable[[str], None] = print) -> Outcome:
@@ -118,10 +123,18 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
     file is written.  Unexpected exceptions are re-raised after the partial
     log and the summary are written.
     """
-    setup: Setup = exp.build(cfg)
+    try:
+        setup: Setup = exp.build(cfg)
+    except ConfigurationRefused as exc:  # refused while configuring: still say why, on disk
+        out = prepare_out_dir(out_dir)
+        _write_config(out, exp, cfg)
+        write_json(out / "summary.json", {
+            "experiment": exp.name, "status": "refused", "error": str(exc), "certified": False,
+            "certificate": None if exc.certificate is None else exc.certificate.to_dict()})
+        echo(f"refused: {exc}; summary in {out}")
+        return Outcome(EXIT_REFUSED, {"status": "refused", "error": str(exc)}, out)
     out = prepare_out_dir(out_dir)
-    (out / "config.toml").write_text(dump_toml(
-        to_mapping(cfg), header=f"vservo run {exp.name}: fully resolved configuration"))
+    _write_config(out, exp, cfg)
     cert = setup.certificate
     summary: dict[str, Any] = {
         "experiment": exp.name, "robot": setup.robot, "controller": setup.controller_name,

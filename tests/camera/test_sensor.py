@@ -116,7 +116,9 @@ def test_salt_and_pepper_fault():
     m = s.capture(0.0, np.zeros((1, 2)))
     n_salt = int((m.frame == 255).sum())
     assert 50 <= n_salt <= 120                                   # ~ 0.5 % of 16384 px
-    assert m.valid or m.reason.startswith(("several candidates", "blob"))
+    # 0.5 % salt and pepper: isolated specks (≤ 2 px) are ignored, the marker is still found where it is
+    assert m.valid, m.reason
+    np.testing.assert_allclose(m.uv_px, s.last_true_uv_px, atol=0.25)
 
 
 def test_bad_parameters():

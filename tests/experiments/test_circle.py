@@ -10,7 +10,8 @@ def test_circle_tracks_within_actuator_limit_and_gravity_envelope(run_exp):
     s = o.summary
     assert o.exit_code == 0 and s["controller"] == "ctc" and s["robot"] == "five_bar"
     assert len(s["max_joint_error_rad"]) == 2
-    assert max(s["max_abs_torque_Nm"]) <= 1.7  # the actuator's continuous limit
+    # inside the 1.7 N·m continuous limit and never clipped (the runner clips at the limit itself)
+    assert s["saturated_fraction"] == 0.0 and max(s["max_abs_torque_Nm"]) < 0.5
     # matching start: errors stay at the encoder-quantisation level (one count = 4.8e-5 rad), far below
     # the seed's simulated 0.014 rad
     assert max(s["max_joint_error_rad"]) < 2e-3

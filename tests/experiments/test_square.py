@@ -17,7 +17,8 @@ def test_square_converges_before_each_switch(run_exp):
     assert s["max_error_before_switch_px"] < 0.5  # the criterion
     assert s["invalid_frames"] == 0 and s["frames"] == 2001
     assert 0.0 < s["rise_time_s"] < 0.5  # the prefilter alone gives ln(9)/20 = 0.11 s
-    assert max(s["max_abs_torque_Nm"]) <= 1.0  # the 3-RRR's actuator limit
+    # well inside the 3-RRR's 1 N·m limit, never clipped (the runner clips at the limit itself)
+    assert s["saturated_fraction"] == 0.0 and max(s["max_abs_torque_Nm"]) < 0.95
     files = {p.name for p in o.out_dir.iterdir()}
     assert {"config.toml", "summary.json", "log.csv", "events.csv", "features.png", "image_error.png",
             "image_trajectory.png", "torques.png"} <= files
@@ -96,10 +97,13 @@ def test_refused_configuration_writes_no_log(run_exp):
     assert (o.out_dir / "config.toml").exists()
 
 
-def test_handedness_mismatch_is_refused(run_exp):
-    from vsbase.errors import ConfigurationRefused
-    with pytest.raises(ConfigurationRefused, match="handedness"):
-        run_exp("square", ["duration_s=0.5", "camera.handedness_error=true"])
+def test_handedness_mismatch_is_refused_with_its_reason_on_disk(run_exp):
+    o = run_exp("square", ["duration_s=0.5", "camera.handedness_error=true"], uncertified=True)
+    assert o.exit_code == 3  # refused even with --uncertified: a mirrored R̂ always diverges
+    s = json.loads((o.out_dir / "summary.json").read_text())
+    assert s["status"] == "refused" and "camera.handedness_error" in s["error"]
+    assert s["certificate"]["conditions"]["handedness"]["pass"] is False
+    assert not (o.out_dir / "log.csv").exists()
 
 
 def test_robot_parameters_are_configurable_and_reach_the_certificate(run_exp):

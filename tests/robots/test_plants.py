@@ -75,17 +75,21 @@ def test_five_bar_hanging_swing_matches_the_analytic_model(fb_hanging):
     taus = np.column_stack([0.02 * np.sin(2 * np.pi * 0.8 * t), -0.015 * np.cos(2 * np.pi * 1.3 * t)])
     _, q_ref, _ = simulate_five_bar(fb_hanging, q0, (0.3, -0.2), taus, HOLD_S)
     plant.reset(q0, (0.3, -0.2))
-    E0 = plant.energy()
     q, _, gap = _run(plant, taus, 100)
     assert np.ptp(q_ref[:, 0]) > 0.5             # a real swing
     # issue 3: ≤ 1e-3 rad over 2 s; measured ≈ 3e-4 rad (pymunk's half-substep position lag)
     assert np.max(np.abs(q - q_ref)) < 1e-3
     assert gap < GAP_MAX_M
-    # zero torque: pymunk conserves the energy to ~1e-4 J of ~1 J (first-order position update)
-    plant.reset(q0)
+    # zero torque, from rest at q0: the swing's own energy scale is max(E) − min(V) ≈ 0.08 J (E0 ≈ −1.06 J
+    # is measured from the arbitrary datum y = 0). pymunk drifts by 5.2e-5 J at most over the 2 s (its position
+    # update lags half a substep); 2e-4 J is 0.25 % of the swing, checked at every 20 ms
+    plant.reset(q0, (0.3, -0.2))
     E0 = plant.energy()
-    _run(plant, np.zeros((100, 2)), 100)
-    assert abs(plant.energy() - E0) < 1e-3 * abs(E0)
+    drift = []
+    for _ in range(100):
+        _run(plant, np.zeros((1, 2)), 200)
+        drift.append(plant.energy() - E0)
+    assert np.max(np.abs(drift)) < 2e-4
 
 
 def test_five_bar_working_mode_short_horizon_matches(fb):

@@ -69,8 +69,9 @@ def test_task_dynamics_structure(rrr, x):
     np.testing.assert_allclose(N, -N.T, atol=1e-8)
     assert abs(v @ N @ v) < 1e-9
     np.testing.assert_array_equal(rrr.task_gravity(x), 0.0)
-    # kinetic energy from the open chain: ½ Ẋᵀ M Ẋ = Σ_i ½ q̇_iᵀ M̄_i q̇_i with q̇ = W Ẋ
-    assert rrr.kinetic_energy(x, v) == pytest.approx(0.5 * v @ M @ v)
+    # kinetic energy from the links themselves (uniform bars, rotors on the proximal joints), with the
+    # joint velocities by central differences of the joint positions: an independent route to ½ẊᵀMẊ
+    assert 0.5 * v @ M @ v == pytest.approx(_link_kinetic_energy(rrr, x, v), rel=1e-7)
 
 
 def test_joint_space_maps_are_consistent(rrr):
@@ -124,3 +125,23 @@ def test_workspace_map(rrr):
     wm = rrr.workspace_map(np.linspace(-0.2, 0.2, 21), np.linspace(-0.2, 0.2, 21))
     assert wm.reachable[10, 10] and not wm.reachable[0, 0]
     assert wm.cond[10, 10] == pytest.approx(1.0, abs=1e-9)
+
+
+def _cross(a, b):
+    return a[0] * b[1] - a[1] * b[0]
+
+
+def _link_kinetic_energy(rrr, x, v, eps=1e-7):
+    p = rrr.params
+    P0, P1 = rrr.joint_points(x - eps * v), rrr.joint_points(x + eps * v)
+    P, Pd = rrr.joint_points(x), (P1 - P0) / (2 * eps)     # rows: B1..B3, E1..E3, X  [m], [m/s]
+    L, mp, md, Jr = p.L_m, p.m_proximal_kg, p.m_distal_kg, p.rotor_inertia_joint_kgm2
+    T = 0.0
+    for i in range(3):
+        e, ed, xd = P[3 + i], Pd[3 + i], Pd[6]
+        w_prox = _cross(e - P[i], ed) / L ** 2               # proximal bar turning about its base
+        T += 0.5 * (mp * L ** 2 / 3 + Jr) * w_prox ** 2
+        w_dist = _cross(P[6] - e, xd - ed) / L ** 2
+        T += 0.5 * md * np.sum((0.5 * (ed + xd)) ** 2) + 0.5 * (md * L ** 2 / 12) * w_dist ** 2
+    return T
+

@@ -24,7 +24,8 @@ FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthChe
 # what tomllib can hand us, and a little more (an API caller may pass anything)
 scalars = st.one_of(
     st.booleans(), st.integers(), st.integers(-10, 10),
-    st.sampled_from([10**400, -10**400, 2**63, -2**63 - 1, 2**64]),  # beyond float and int64 st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([10**400, -10**400, 2**63, -2**63 - 1, 2**64]),  # beyond float and int64
+    st.floats(allow_nan=True, allow_infinity=True),
     st.floats(-1e4, 1e4), st.text(max_size=12), st.none(),
     st.datetimes(min_value=datetime.datetime(1970, 1, 1), max_value=datetime.datetime(2100, 1, 1)),
     st.sampled_from(["true", "false", "none", "nan", "inf", "-1", "0", "1e400", "1,2", "(1, 2)", "[0.1]", ""]),
@@ -98,7 +99,8 @@ def test_override_returns_a_valid_config_or_raises_parameter_error(cls, data):
     except ParameterError as exc:
         msg = str(exc)
         # the message names one of the keys it was given (or the table / file)
-        assert any(str(k).split(".")[0].lower() in msg.lower() for k in assignments) or "unknown key" in msg
+        heads = [str(k).split(".")[0].lower() for k in assignments]
+        assert any(h and h in msg.lower() for h in heads) or "unknown key" in msg
         return
     _check_valid(cls, cfg)
 

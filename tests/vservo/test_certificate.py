@@ -175,6 +175,12 @@ def test_frame_rate_limits_at_h400(lat, design_hz):
     assert _min_rate_hz(400.0, lat) == pytest.approx(design_hz, rel=0.12)
 
 
+@pytest.mark.parametrize("lat,hz", [(0, 1000 / 13), (1, 200.0), (2, 1000 / 3), (3, 500.0)])
+def test_frame_rate_limits_at_the_default_h1800(lat, hz):
+    # the README's figures for the default camera: the limit grows with h (frame periods on a 1 ms grid)
+    assert _min_rate_hz(1800.0, lat) == pytest.approx(hz, rel=1e-9)
+
+
 def test_rotation_error_tolerance_at_1khz():
     tol = max(d for d in range(0, 90) if all(_rho(400.0, 1e-3, 0, dtheta=math.radians(e)) < 1
                                              for e in range(0, d + 1)))

@@ -1,6 +1,7 @@
 """The run directory and the CLI, with a stand-in experiment (point mass, ground-truth camera)."""
 
 import csv
+import re
 import dataclasses
 import json
 
@@ -142,8 +143,8 @@ def test_help_lists_subcommands(capsys):
         cli.main(["--help"])
     assert e.value.code == 0
     text = capsys.readouterr().out
-    for sub in ("list", "run", "check", "replay", "bench"):
-        assert sub in text
+    listed = re.findall(r"^ {4}(\w+) ", text, flags=re.MULTILINE)  # the subcommand table
+    assert listed == ["list", "run", "check", "replay", "sweep", "bench"]
 
 
 def test_list_includes_registered(capsys):
@@ -171,6 +172,9 @@ def test_sweep_bookkeeping(tmp_path):
     alone = tmp_path / "alone"
     assert cli.main(["run", "stub-point-mass", "--out", str(alone), "--set", "controller.kp=3e-3",
                      "--set", "fail_at_s=-1"]) == 0
+    assert cli.main(["sweep", "stub-point-mass", "--grid", "fail_at_s=-1,0.03", "--workers", "1",
+                     "--out", str(tmp_path / "sw-cli")]) == 4  # a failed point: exit 4, table written
+    assert (tmp_path / "sw-cli" / "sweep.csv").exists()
     point_dir = out / table[2]["dir"]
     assert (point_dir / "log.csv").read_text() == (alone / "log.csv").read_text()
 

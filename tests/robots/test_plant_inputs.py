@@ -1,0 +1,57 @@
+"""Plant inputs that are refused, and the public-API fallback of the pymunk fast paths."""
+
+import numpy as np
+import pytest
+
+import robots
+import robots.pymunk_common as pc
+from vsbase.errors import ParameterError
+
+
+@pytest.mark.parametrize("tau,n,match", [
+    ([np.nan, 0.0], 1, "finite torques"), ([0.0, 0.0, 0.0], 1, "2 finite torques"),
+    ([0.0, 0.0], 0, "n_substeps = 0"), ([0.0, 0.0], -3, "n_substeps = -3"),
+    ([0.0, 0.0], 2.5, "n_substeps = 2.5"), ([0.0, 0.0], True, "n_substeps = True"),
+])
+def test_bad_step_inputs_are_refused_and_leave_the_plant_usable(tau, n, match):
+    fb = robots.five_bar()
+    plant = fb.plant()
+    plant.reset(fb.home())
+    q = plant.q
+    with pytest.raises(ParameterError, match=match):
+        plant.step(tau, n)
+    np.testing.assert_array_equal(plant.q, q)  # nothing happened
+    assert plant.t_s == 0.0
+    plant.step([0.0, 0.0], 2)
+    assert plant.t_s == pytest.approx(2e-4)
+
+
+def test_a_closed_plant_refuses_to_step_until_reset():
+    fb = robots.five_bar()
+    plant = fb.plant()
+    plant.close()
+    with pytest.raises(ParameterError, match="closed"):
+        plant.step([0.0, 0.0], 1)
+    plant.reset(fb.home())
+    plant.step([0.0, 0.0], 1)
+
+
+@pytest.mark.parametrize("name", ["five_bar", "three_rrr"])
+def test_public_api_fallback_gives_the_same_trajectory(name, monkeypatch):
+    # the fast paths call pymunk's private cffi layer; without it the public API must agree exactly
+    model = getattr(robots, name)()
+
+    def run():
+        plant = model.plant()
+        plant.reset(model.home())
+        out = []
+        for k in range(30):
+            plant.step(0.02 * np.cos(0.2 * k + np.arange(model.n_active)), 4)
+            out.append(np.concatenate([plant.q, plant.qd, plant.p_WE, [plant.loop_gap_m()]]))
+        out.append(plant.link_segments().ravel())
+        return np.concatenate(out)
+
+    fast = run()
+    monkeypatch.setattr(pc, "_FAST", False)
+    slow = run()
+    np.testing.assert_allclose(slow, fast, rtol=0, atol=1e-12)
