@@ -32,7 +32,7 @@ def run(repeats: int = 5) -> dict[str, float]:
 
     Keys: ``five_bar_plant_us_per_ms``, ``three_rrr_plant_us_per_ms`` (one
     ``step(tau, 10)`` = 1 simulated ms) and ``five_bar_terms_us``,
-    ``three_rrr_terms_us`` (``model.terms(q, qd)`` = M, bias, S with a fresh
+    ``three_rrr_terms_us`` (``model.task_terms(q, qd)`` = M, bias, S with a fresh
     configuration each call, so no cache helps), plus ``three_rrr_S_us``
     (``actuation_jacobian(q)``, what the IBVS law needs each tick).
     """
@@ -60,7 +60,7 @@ def run(repeats: int = 5) -> dict[str, float]:
 
     def rrr_terms(n):
         for i in range(n):
-            rrr.terms(qs_rrr[i % 200], qd3)
+            rrr.task_terms(qs_rrr[i % 200], qd3)
 
     def rrr_S(n):
         for i in range(n):

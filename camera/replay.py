@@ -172,7 +172,12 @@ def read_features_csv(path: str | Path) -> FeatureTable:
         raise ParameterError(f"{p}: cannot be read ({exc})") from None
     if rows and not set(FEATURE_COLUMNS) <= set(rows[0]):
         raise ParameterError(f"{p}: expected the columns {','.join(FEATURE_COLUMNS)}")
-    col = lambda name, tp=float: np.asarray([tp(r[name]) for r in rows])  # noqa: E731
+    def col(name, tp=float):
+        try:
+            return np.asarray([tp(r[name]) for r in rows])
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"{p}: column {name!r} holds a value that is not a number ({exc})") from None
+
     truth = bool(rows) and "u_true_px" in rows[0]
     return FeatureTable(frame=col("frame", int).astype(np.int64), t_s=col("t_s"), u_px=col("u_px"),
                         v_px=col("v_px"), valid=col("valid", int).astype(bool),

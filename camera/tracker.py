@@ -175,8 +175,8 @@ class Tracker:
     def track(self, frame: np.ndarray) -> TrackResult:
         """Find the marker in ``frame`` ((H, W) or (H, W, 3) BGR, uint8)."""
         if type(frame) is not np.ndarray or frame.dtype is not _U8 or not (
-                frame.ndim == 2 or (frame.ndim == 3 and frame.shape[2] in (1, 3, 4))):
-            if not (isinstance(frame, np.ndarray) and frame.dtype == np.uint8
+                frame.ndim == 2 or (frame.ndim == 3 and frame.shape[2] in (1, 3, 4))) or frame.size == 0:
+            if not (isinstance(frame, np.ndarray) and frame.dtype == np.uint8 and frame.size > 0
                     and frame.ndim in (2, 3) and (frame.ndim == 2 or frame.shape[2] in (1, 3, 4))):
                 raise ParameterError(
                     f"frame with shape {getattr(frame, 'shape', None)} and dtype "

@@ -118,6 +118,13 @@ class CircleConfig:
         check_choice("encoder_velocity", self.encoder_velocity, ("difference", "true"))
 
 
+def _circle(tr: TrajectoryConfig) -> CartesianCircle:
+    """The desired circle of a ``trajectory`` table."""
+    return CartesianCircle(CartesianCircleParams(center_m=tr.center_m, diameter_m=tr.diameter_m,
+                                                 period_s=tr.period_s, phase_rad=math.radians(tr.phase_deg),
+                                                 direction=tr.direction))
+
+
 class CircleExperiment(Experiment):
     name = "circle"
     description = ("seed 000: five-bar under computed torque along a Ø100 mm circle at (77.5, 350) mm "
@@ -140,9 +147,7 @@ class CircleExperiment(Experiment):
             params = dataclasses.replace(params, viscous_Nms=cfg.robot.viscous_Nms, coulomb_Nm=cfg.robot.coulomb_Nm)
         model = robots.five_bar(params)
         tr = cfg.trajectory
-        circle = CartesianCircle(CartesianCircleParams(center_m=tr.center_m, diameter_m=tr.diameter_m,
-                                                       period_s=tr.period_s, phase_rad=math.radians(tr.phase_deg),
-                                                       direction=tr.direction))
+        circle = _circle(tr)
         self._check_path(model, circle, tr)
         desired = DesiredJointMotion(model, circle, cfg.control_dt_s)
         c = cfg.controller
@@ -184,10 +189,7 @@ class CircleExperiment(Experiment):
                                      f"too close to a singularity (cond(J⁻¹) = {cond:.3g} > 1e3)")
 
     def _desired_path(self, cfg: CircleConfig, t: np.ndarray) -> np.ndarray:
-        tr = cfg.trajectory
-        circle = CartesianCircle(CartesianCircleParams(center_m=tr.center_m, diameter_m=tr.diameter_m,
-                                                       period_s=tr.period_s, phase_rad=math.radians(tr.phase_deg),
-                                                       direction=tr.direction))
+        circle = _circle(cfg.trajectory)
         return np.array([circle.sample(ti)[0] for ti in t])
 
     def metrics(self, cfg: CircleConfig, setup: Setup, result: RunResult) -> dict:

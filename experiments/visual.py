@@ -217,9 +217,6 @@ class SquareExperiment(Experiment):
                                          "steady_state_error_px", "max_error_before_switch_px",
                                          "max_abs_torque_Nm"]})
 
-    def certificate(self, cfg: SquareConfig):
-        return self.build(cfg).certificate
-
     def metrics(self, cfg: SquareConfig, setup: Setup, result: RunResult) -> dict:
         log = result.log
         r = cfg.reference

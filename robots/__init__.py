@@ -17,8 +17,10 @@ Common interface of both models (used by the controllers): ``name``,
 ``n_active``, ``params``, ``fk(q_active)``, ``actuation_jacobian(q_active)``,
 ``task_mass_matrix(p)``, ``task_coriolis_matrix(p, v)``, ``task_gravity(p)``,
 ``mass_matrix(q_active)``, ``bias(q_active, qd_active)``, ``gravity(q_active)``,
-``terms(q_active, qd_active)``, ``home()``, ``workspace_center()``,
+``home()``, ``workspace_center()``,
 ``workspace_map(x, y)``, ``plant(**options)``.
+One-pass evaluations for controllers: ``FiveBar.terms(q, qd)`` (joint-space M, bias,
+S) and ``ThreeRRR.task_terms(q, qd)`` (task-space M, CẊ + N, S).
 ``robots`` never imports ``vservo`` or ``experiments``.
 """
 

@@ -112,7 +112,9 @@ class FiveBarParams:
             check_positive(f"m{i}_kg", getattr(self, f"m{i}_kg"))
             check_positive(f"I{i}_kgm2", getattr(self, f"I{i}_kgm2"))
             check_finite(f"r{i}_cg_m", getattr(self, f"r{i}_cg_m"))
-        check_nonnegative("gravity_m_s2", self.gravity_m_s2)
+        if check_finite("gravity_m_s2", self.gravity_m_s2) < 0.0:
+            raise ParameterError(f"gravity_m_s2 = {self.gravity_m_s2!r} is not allowed: expected a magnitude "
+                                 ">= 0 [m/s²] (gravity acts along −y; 9.8 is the seed's −9.8 m/s² along y)")
         check_positive("tau_max_Nm", self.tau_max_Nm)
         check_int("encoder_ppr", self.encoder_ppr, lo=1)
         check_positive("gear_ratio", self.gear_ratio)

@@ -211,8 +211,11 @@ class ThreeRRR:
         v = np.array(_vec("v", v, 2))
         return float(0.5 * v @ self.task_mass_matrix(x) @ v)
 
-    def terms(self, q_active, qd_active) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(M, C Ẋ + N, S)`` in task space from the encoder readings, in one pass.
+    def task_terms(self, q_active, qd_active) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(M, C Ẋ + N, S)`` in TASK space [kg, N, rad/m] from the encoder readings, in one pass.
+
+        (The five-bar's :meth:`~robots.five_bar.FiveBar.terms` are joint-space; the 3-RRR is
+        redundantly actuated, so its dynamics are naturally written in task space.)
 
         ``X`` by FK, ``Ẋ = S⁺ q̇_a`` (least squares), then eq. (10)'s terms.
         """

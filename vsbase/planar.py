@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vsbase.errors import ParameterError
 from vsbase.params import check_choice, check_finite, check_positive
 
 
@@ -58,10 +59,12 @@ class PlanarCamera:
         check_positive("h_px_per_m", self.h_px_per_m)
         check_finite("theta_rad", self.theta_rad)
         check_choice("handedness", self.handedness, (1, -1))
-        for i, v in enumerate(self.O_W_m):
-            check_finite(f"O_W_m[{i}]", v)
-        for i, v in enumerate(self.c_px):
-            check_finite(f"c_px[{i}]", v)
+        for name in ("O_W_m", "c_px"):
+            value = getattr(self, name)
+            if len(value) != 2:
+                raise ParameterError(f"{name} = {value!r} is not allowed: expected 2 numbers")
+            for i, v in enumerate(value):
+                check_finite(f"{name}[{i}]", v)
         object.__setattr__(self, "_A", self.h_px_per_m * self.R_hat)
 
     @property

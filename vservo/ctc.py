@@ -12,9 +12,8 @@ Desired joint motion (:class:`DesiredJointMotion`)
 ------------------------------------------------
 From a Cartesian trajectory ``(p, ṗ, p̈)(t)`` [m, m/s, m/s²]:
 ``θ_d = ik(p)``; ``ω_d = J⁻¹ ṗ``; ``α_d = J⁻¹ p̈ + (d/dt J⁻¹) ṗ`` (seed 000 eq. 44).
-If the model has the closed forms they are used: ``inverse_acceleration(p, v, a) →
-(q, qd, qdd)`` (:class:`robots.five_bar.FiveBar`, eqs. 18, 44–45), or
-``jacobian_inverse(q)`` with ``inverse_acceleration(q, p_dot, p_ddot) → qdd``.  Otherwise ``J⁻¹ =
+If the model has the closed form it is used: ``inverse_acceleration(p, v, a) →
+(q, qd, qdd)`` (:class:`robots.five_bar.FiveBar`, eqs. 18, 44–45).  Otherwise ``J⁻¹ =
 model.actuation_jacobian(q)`` and ``(d/dt J⁻¹) ṗ`` is the central difference of
 ``J⁻¹(ik(p ± δ ṗ))`` along the path (δ = 1e-5 s of motion: truncation
 O(δ²) ≈ 1e-10 relative, round-off ≈ 1e-11/δ), i.e. the exact directional
@@ -92,16 +91,11 @@ def joint_motion(model, p, pd, pdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     p = np.asarray(p, dtype=float)
     pd = np.asarray(pd, dtype=float)
     pdd = np.asarray(pdd, dtype=float)
-    if hasattr(model, "inverse_acceleration") and not hasattr(model, "jacobian_inverse"):
+    if hasattr(model, "inverse_acceleration"):
         # robots.five_bar: inverse_acceleration(p, v, a) -> (q, qd, qdd), eqs. 18, 44-45
         q, qd, qdd = model.inverse_acceleration(p, pd, pdd)
         return np.asarray(q, dtype=float), np.asarray(qd, dtype=float), np.asarray(qdd, dtype=float)
     q = np.asarray(model.ik(p), dtype=float)
-    if hasattr(model, "jacobian_inverse") and hasattr(model, "inverse_acceleration"):
-        Jinv = np.asarray(model.jacobian_inverse(q), dtype=float)
-        qd = Jinv @ pd
-        qdd = np.asarray(model.inverse_acceleration(q, pd, pdd), dtype=float)
-        return q, qd, qdd
     Jinv = np.asarray(model.actuation_jacobian(q), dtype=float)
     qd = Jinv @ pd
     d = FD_STEP_S

@@ -132,3 +132,9 @@ def test_bad_input():
         TrackerParams(min_area_px=10.0, max_area_px=5.0)
     with pytest.raises(ParameterError, match="threshold_mode"):
         TrackerParams(threshold_mode="adaptive")
+
+
+def test_an_empty_frame_is_refused_with_its_shape():
+    from vsbase.errors import ParameterError
+    with pytest.raises(ParameterError, match=r"shape \(0, 0\)"):
+        Tracker().track(np.zeros((0, 0), np.uint8))

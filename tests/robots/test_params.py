@@ -72,3 +72,8 @@ def test_from_toml_mapping_overrides_and_rejects_unknown_keys():
     assert p.L_m == 0.16 and p.branches == (1, -1, 1)
     with pytest.raises(ParameterError, match="did you mean 'L_m'"):
         from_mapping(ThreeRRRParams, {"L_mm": 0.16})
+
+
+def test_gravity_is_a_magnitude_and_says_so():
+    with pytest.raises(ParameterError, match=r"gravity_m_s2 = -9.8 .* magnitude .* along −y"):
+        FiveBarParams(gravity_m_s2=-9.8)

@@ -90,7 +90,7 @@ def test_joint_space_maps_are_consistent(rrr):
     np.testing.assert_allclose(S.T @ tau, rrr.task_mass_matrix(x) @ a + rrr.task_coriolis_matrix(x, v) @ v,
                                rtol=1e-10, atol=1e-14)
     np.testing.assert_array_equal(rrr.gravity(q), np.zeros(3))
-    M, b, S2 = rrr.terms(q, qd)
+    M, b, S2 = rrr.task_terms(q, qd)
     np.testing.assert_allclose(M, rrr.task_mass_matrix(x), rtol=1e-12)
     np.testing.assert_allclose(b, rrr.task_coriolis_matrix(x, v) @ v, rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(S2, S, rtol=1e-9)

@@ -132,3 +132,11 @@ def test_dotted_renaming_leaves_english_words_alone():
     with pytest.raises(ParameterError, match=r"^quadrature = True is not allowed"):
         from vsbase.params import check_choice
         check_choice("quadrature", True, (1, 2, 4))  # a bool is not the integer 1
+
+
+def test_planar_camera_refuses_points_of_the_wrong_length():
+    from vsbase.planar import PlanarCamera
+    with pytest.raises(ParameterError, match=r"O_W_m = \(1, 2, 3\) is not allowed: expected 2 numbers"):
+        PlanarCamera(1000.0, O_W_m=(1, 2, 3))
+    with pytest.raises(ParameterError, match=r"handedness = True"):
+        PlanarCamera(1000.0, handedness=True)
