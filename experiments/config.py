@@ -20,8 +20,12 @@ What a run does when something goes wrong, and what it records (``events`` in
 * **Reference or trajectory outside the image, outside the workspace or near
   a singularity** (``cond(S) > 1e3`` / ``cond(J⁻¹) > 1e3`` at any of its
   points): refused at configure time; exit 2.
-* **Not certified** by the stability certificate: refused (``summary.json``
-  only, status ``refused``); exit 3 (``--uncertified`` runs it anyway).
+* **Not certified** by the stability certificate: refused (``config.toml`` and
+  ``summary.json`` only, status ``refused``); exit 3 (``--uncertified`` runs it
+  anyway).  A controller whose image handedness differs from the camera's is
+  refused the same way, even with ``--uncertified`` (it always diverges).
+* **Interrupted** (Ctrl-C): the log up to that tick, an ``interrupted`` event,
+  exit 130.
 * **Marker lost** (occlusion, out of view, dropped frame, a blob too small /
   too large / on the border, noise): the tracker reports the frame invalid,
   never a guessed position; the controller follows
@@ -29,7 +33,9 @@ What a run does when something goes wrong, and what it records (``events`` in
   and integral frozen), ``decay`` (the Cartesian force decays as
   ``exp(−t/controller.decay_tau_s)``, integral frozen) or ``stop`` (zero
   torque) — and the run records ``marker_lost`` (detail: the tracker's
-  reason) and ``marker_found``; ``invalid_frames`` counts them.
+  reason) and ``marker_found``; ``invalid_frames`` counts them.  The first
+  valid frame after a gap restarts the lead filter (it never differences
+  across the gap).
 * **Lost for longer than** ``controller.lost_timeout_s`` (from the last valid
   frame): :class:`~vsbase.errors.TrackingLost`; the run stops at that control
   tick — no torque is commanded from then on — with status ``fault``, an
