@@ -4,6 +4,7 @@ import csv
 import json
 
 import numpy as np
+import pytest
 
 
 
@@ -114,3 +115,12 @@ def test_robot_parameters_are_configurable_and_reach_the_certificate(run_exp):
     base = run_exp("square", ["duration_s=0.2"], sub="base").summary["certificate"]["info"]
     assert info["lambda_max_M_kg"] > 1.5 * base["lambda_max_M_kg"]
     assert info["h_min_lyapunov_px_per_m"] > 1800.0 > base["h_min_lyapunov_px_per_m"]
+
+
+@pytest.mark.parametrize("rotation_deg", [0.0, 30.0, 45.0])
+def test_region_of_attraction_cap_is_measured_in_image_pixels(rotation_deg):
+    # the region is the image square ±(16 + 2) px around the centre, whatever the camera's rotation
+    from vservo import experiment
+    exp = experiment.get("square")
+    cert = exp.certificate(exp.resolve_config(None, [f"camera.rotation_deg={rotation_deg}"]))
+    assert cert.info["region_halfwidth_px"] == pytest.approx(18.0, abs=1e-9)
