@@ -5,7 +5,8 @@ and go through the same :class:`camera.Tracker` as the synthetic camera's.
 ``features.csv`` has the columns ``frame,t_s,u_px,v_px,valid`` (then
 ``reason`` and, with a sidecar, the true positions).  With
 ``controller.robot`` set, the IBVS-PID law runs open loop on the features, at
-its control rate with each frame delivered at its timestamp, and
+its control rate with each frame delivered at its timestamp plus
+``controller.latency_s``, and
 ``controller_log.csv`` holds the torques it would command: the joint
 configuration is taken from the sidecar's true end-effector positions by IK
 when the recording has them, otherwise the robot's home configuration.
@@ -46,9 +47,11 @@ class ReplayControllerConfig:
     control_dt_s: float = 1e-3
     rotation_deg: float = 30.0
     handedness: int = -1
+    latency_s: float = 0.0  #: capture-to-controller delay [s] each frame is delivered with
 
     def __post_init__(self) -> None:
         check_choice("controller.robot", self.robot, ("none", "three_rrr", "five_bar"))
+        check_range("controller.latency_s", self.latency_s, 0.0, 10.0)
         for name in ("a", "k1", "k2"):
             check_positive(f"controller.{name}", getattr(self, name))
         check_nonnegative("controller.k3", self.k3)
@@ -132,7 +135,8 @@ class ReplayExperiment(Experiment):
                        options=IBVSPIDOptions(raise_on_lost=False))
         q_home = model.home()
         has_truth = truth is not None and "x_true_m" in truth and np.isfinite(truth["x_true_m"]).any()
-        t_end = float(table.t_s[-1])
+        lat = c.latency_s
+        t_end = float(table.t_s[-1]) + lat
         n_ticks = int(math.floor((t_end - table.t_s[0]) / c.control_dt_s + 1e-9)) + 1
         n = model.n_active
         cols = ["t_s", *[f"tau{i + 1}" for i in range(n)], *ctrl.log_columns]
@@ -142,7 +146,7 @@ class ReplayExperiment(Experiment):
         q = q_home
         for i in range(n_ticks):
             t = float(table.t_s[0]) + i * c.control_dt_s
-            while k < len(table) and table.t_s[k] <= t + 1e-9:
+            while k < len(table) and table.t_s[k] + lat <= t + 1e-9:
                 ctrl.measure(t, Measurement(float(table.t_s[k]), table.uv_px[k], bool(table.valid[k])))
                 if has_truth and k < len(truth["x_true_m"]):
                     p = np.array([truth["x_true_m"][k], truth["y_true_m"][k]])

@@ -29,3 +29,24 @@ def test_replay_reproduces_run_features(run_exp, tmp_path):
     # lossless FFV1: the same frames through the same tracker (issue 4 allows 0.05 px)
     assert np.max(np.abs(uv[keep] - run_uv)) < 0.05
     assert (out / "controller_log.csv").exists() and (out / "torques.png").exists()
+
+
+def test_replay_with_the_runs_latency_reproduces_the_force_the_law_commanded(run_exp, tmp_path):
+    # the Cartesian force u = k1a²Y + k2a²ϑ + k3a²∫Y depends only on the features, the reference and
+    # the timing: replaying the run's own frames with its 2 ms latency gives the run's u
+    o = run_exp("square", ["duration_s=0.6"], video=True)
+    out = tmp_path / "replay"
+    assert cli.main(["replay", str(o.out_dir / "camera_raw.avi"), "--out", str(out),
+                     "--set", "controller.robot=three_rrr", "--set", "controller.latency_s=0.002"]) == 0
+    with (out / "controller_log.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    t = np.array([float(r["t_s"]) for r in rows])
+    u = np.array([[float(r["ux_N"]), float(r["uy_N"])] for r in rows])
+    log = o.result.log
+    n = min(len(t), log.n_rows)
+    np.testing.assert_allclose(t[:n], log["t_s"][:n], atol=1e-12)
+    run_u = np.stack([log["ux_N"][:n], log["uy_N"][:n]], axis=1)
+    # lossless video, the same tracker: equal to the last digits the CSV keeps (%.10g)
+    np.testing.assert_allclose(u[:n], run_u, rtol=1e-8, atol=1e-12)
+    assert np.max(np.abs(run_u)) > 0.1  # the law was working hard (the reference steps at t = 0)
+
