@@ -26,7 +26,7 @@ from experiments import plots
 from experiments.config import SquareReferenceConfig
 from vsbase.errors import ParameterError, VServoError
 from vsbase.measurement import Measurement
-from vsbase.params import check_choice, check_nonnegative, check_positive, check_range
+from vsbase.params import check_choice, check_int, check_nonnegative, check_positive, check_range
 from vsbase.planar import PlanarCamera
 from vservo.experiment import Experiment
 from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
@@ -66,6 +66,7 @@ class ReplayConfig:
 
     source: str = ""
     fps: float | None = None
+    max_frames: int | None = None  #: stop after this many frames (a live device never ends)
     tracker: TrackerParams = TrackerParams()  #: the tracker's own parameters (camera.TrackerParams)
     controller: ReplayControllerConfig = ReplayControllerConfig()
     reference: SquareReferenceConfig = SquareReferenceConfig()
@@ -73,6 +74,8 @@ class ReplayConfig:
     def __post_init__(self) -> None:
         if self.fps is not None:
             check_range("fps", self.fps, 0.0, 1e5, lo_open=True)
+        if self.max_frames is not None:
+            check_int("max_frames", self.max_frames, 1, None)
 
 
 class ReplayExperiment(Experiment):
@@ -96,7 +99,7 @@ class ReplayExperiment(Experiment):
         tracker = Tracker(cfg.tracker)
         src = open_source(cfg.source, fps=cfg.fps)
         try:
-            table = track_source(src, tracker)
+            table = track_source(src, tracker, max_frames=cfg.max_frames)
             size, truth = src.frame_size, src.truth
         finally:
             src.close()

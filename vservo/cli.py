@@ -77,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("source", help="video file (.avi, .mp4, ...) or folder of images")
     p.add_argument("--out", metavar="DIR", help="results directory (default runs/replay-<timestamp>/)")
     p.add_argument("--fps", type=float, help="frame rate [1/s] when the source has none")
+    p.add_argument("--max-frames", type=int, metavar="N",
+                   help="stop after N frames (needed for a live device index such as 0)")
     _add_config_args(p)
 
     p = sub.add_parser("sweep", help="run a grid of configurations in parallel, one directory per point",
@@ -159,6 +161,7 @@ def _cmd_check(args) -> int:
 def _cmd_replay(args) -> int:
     exp = registry.get("replay")
     sets = list(args.sets) + [f"source={args.source}"] + ([f"fps={args.fps!r}"] if args.fps is not None else [])
+    sets += [f"max_frames={args.max_frames}"] if args.max_frames is not None else []
     cfg = exp.resolve_config(args.config, sets)
     out = Path(args.out) if args.out else default_out_dir("replay")
     summary = exp.replay(cfg, out)

@@ -50,3 +50,12 @@ def test_replay_with_the_runs_latency_reproduces_the_force_the_law_commanded(run
     np.testing.assert_allclose(u[:n], run_u, rtol=1e-8, atol=1e-12)
     assert np.max(np.abs(run_u)) > 0.1  # the law was working hard (the reference steps at t = 0)
 
+
+def test_replay_max_frames(run_exp, tmp_path):
+    o = run_exp("square", ["duration_s=0.2", "camera.render=true"], video=True)
+    out = tmp_path / "r"
+    assert cli.main(["replay", str(o.out_dir / "camera_raw.avi"), "--out", str(out), "--max-frames", "25"]) == 0
+    with (out / "features.csv").open() as fh:
+        assert len(list(csv.DictReader(fh))) == 25
+    assert cli.main(["replay", str(o.out_dir / "camera_raw.avi"), "--max-frames", "0"]) == 2
+
