@@ -132,8 +132,10 @@ class PinholeCamera:
         R = np.asarray(R_CW, dtype=float)
         if R.shape != (3, 3) or not np.all(np.isfinite(R)):
             raise ParameterError(f"R_CW = {R_CW!r} is not allowed: expected a finite 3x3 matrix")
-        if np.abs(R.T @ R - np.eye(3)).max() > 1e-9 or np.linalg.det(R) < 0:
-            raise ParameterError("R_CW is not allowed: expected a proper rotation (RᵀR = I, det R = +1)")
+        err, det = float(np.abs(R.T @ R - np.eye(3)).max()), float(np.linalg.det(R))
+        if err > 1e-9 or det < 0:
+            raise ParameterError(f"R_CW is not allowed: expected a proper rotation (RᵀR = I, det R = +1); "
+                                 f"got max|RᵀR − I| = {err:.3g}, det R = {det:.6g}")
         rvec, _ = cv2.Rodrigues(R)
         return cls(rvec=tuple(rvec.ravel()), tvec=tuple(np.asarray(t_C, float).ravel()), **kwargs)
 

@@ -161,6 +161,9 @@ class Renderer:
         samples = []
         if uv_samples_px is not None:
             uv = np.atleast_2d(np.asarray(uv_samples_px, dtype=float))
+            if uv.ndim != 2 or uv.shape[1] != 2:
+                raise ParameterError(f"uv_samples_px with shape {np.shape(uv_samples_px)} is not allowed: "
+                                     "expected (k, 2) image points [px]")
             r = np.broadcast_to(np.asarray(radius_px, dtype=float), (uv.shape[0],))
             samples = [(u, v, rr) for (u, v), rr in zip(uv.tolist(), r.tolist())
                        if math.isfinite(u) and math.isfinite(v) and math.isfinite(rr) and rr > 0]
@@ -202,7 +205,9 @@ class Renderer:
                         cv2.line(img, _fix2(ax, ay), _fix2(bx, by), st.links, st.link_width_px, cv2.LINE_AA,
                                  _SHIFT)
         if target_px is not None:
-            t = np.asarray(target_px, dtype=float).reshape(2)
+            t = np.asarray(target_px, dtype=float).ravel()
+            if t.shape != (2,):
+                raise ParameterError(f"target_px = {target_px!r} is not allowed: expected (u, v) [px]")
             if np.all(np.isfinite(t)):
                 d = st.target_arm_px
                 cv2.line(img, _fix(t - (d, 0)), _fix(t + (d, 0)), st.target, 1, cv2.LINE_AA, _SHIFT)

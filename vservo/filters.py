@@ -53,7 +53,6 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from vsbase.errors import ParameterError
 from vsbase.params import check_choice, check_positive
 
 METHODS = ("zoh_mean", "zoh", "tustin")
@@ -239,7 +238,4 @@ class FirstOrderLag:
 
 def check_method(method: str) -> str:
     """Validate a discretisation name (one of :data:`METHODS`)."""
-    if method not in METHODS:
-        raise ParameterError(f"discretization = {method!r} is not allowed: expected one of "
-                             + ", ".join(map(repr, METHODS)))
-    return method
+    return check_choice("discretization", method, METHODS)

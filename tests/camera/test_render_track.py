@@ -172,3 +172,15 @@ def test_render_rejects_bad_input():
         RenderStyle(noise_sigma=-1.0)
     with pytest.raises(ParameterError, match="marker"):
         RenderStyle(marker=300)
+
+
+def test_render_refuses_points_of_the_wrong_shape_by_name():
+    from vsbase.errors import ParameterError
+    cam = PinholeCamera.looking_down((0.0, 0.0), height_m=0.5, scale_px_per_m=1800.0)
+    r = Renderer(cam)
+    with pytest.raises(ParameterError, match=r"uv_samples_px with shape \(3,\)"):
+        r.render_px(np.zeros(3), 3.0)
+    with pytest.raises(ParameterError, match=r"target_px = \(1, 2, 3\)"):
+        r.render_px(np.full((1, 2), 60.0), 3.0, target_px=(1, 2, 3))
+    with pytest.raises(ParameterError, match=r"det R = -1"):
+        PinholeCamera.from_pose(np.diag([1.0, 1.0, -1.0]), (0.0, 0.0, 1.0))
