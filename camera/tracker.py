@@ -85,6 +85,9 @@ class TrackerParams:
         Padding of the blob's bounding box for the grey centroid [px].
     reject_border : bool
         Report a blob touching the image border as invalid.
+    median_px : int
+        Aperture of a median filter applied to the searched region first (0: none;
+        3 or 5 remove salt-and-pepper noise at the cost of a small edge bias).
     """
 
     polarity: str = "bright"
@@ -99,6 +102,7 @@ class TrackerParams:
     weight_floor: float | None = None
     pad_px: int = 2
     reject_border: bool = True
+    median_px: int = 0
 
     def __post_init__(self) -> None:
         check_choice("polarity", self.polarity, ("bright", "dark"))
@@ -117,6 +121,7 @@ class TrackerParams:
             check_nonnegative("weight_floor", self.weight_floor)
         check_int("pad_px", self.pad_px, 0, 64)
         check_choice("reject_border", self.reject_border, (True, False))
+        check_choice("median_px", self.median_px, (0, 3, 5))
 
 
 class TrackResult(NamedTuple):
@@ -214,6 +219,8 @@ class Tracker:
             region = region[:, :, 0] if code is None else cv2.cvtColor(region, code)
         if self._dark:
             region = cv2.bitwise_not(region)
+        if p.median_px:
+            region = cv2.medianBlur(region, p.median_px)
         if p.threshold_mode == "otsu":
             T, binary = cv2.threshold(region, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
             if T < p.otsu_min:

@@ -173,6 +173,9 @@ class CameraConfig:
         Positions sampled over the exposure for motion blur.
     draw_links : bool
         Draw the robot's links (dim, below the tracker's threshold).
+    tracker_median_px : int
+        Median filter (0, 3 or 5 px) in the tracker before thresholding: 3 lets it
+        see through salt-and-pepper noise (``faults.salt_pepper``).
     """
 
     fps: float = 500.0
@@ -190,6 +193,7 @@ class CameraConfig:
     noise_std: float = 0.0
     blur_samples: int = 3
     draw_links: bool = True
+    tracker_median_px: int = 0
 
     def __post_init__(self) -> None:
         check_range("camera.fps", self.fps, 0.0, 1e5, lo_open=True)
@@ -208,6 +212,7 @@ class CameraConfig:
         check_positive("camera.marker_radius_m", self.marker_radius_m)
         check_range("camera.noise_std", self.noise_std, 0.0, 100.0)
         check_int("camera.blur_samples", self.blur_samples, 1, 64)
+        check_choice("camera.tracker_median_px", self.tracker_median_px, (0, 3, 5))
 
     @property
     def latency_s(self) -> float:

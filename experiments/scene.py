@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from camera import CameraSensor, FrameFaults, PinholeCamera, Recorder, RenderStyle
+from camera import CameraSensor, FrameFaults, PinholeCamera, Recorder, RenderStyle, Tracker, TrackerParams
 from experiments.config import CameraConfig, FaultConfig
 from vsbase.measurement import Measurement
 from vsbase.planar import PlanarCamera
@@ -33,7 +33,8 @@ def estimate_of(true: PlanarCamera, cfg: CameraConfig) -> PlanarCamera:
 
 
 def make_sensor(cam: PinholeCamera, cfg: CameraConfig, faults: FaultConfig) -> CameraSensor:
-    return CameraSensor(cam, blur_samples=cfg.blur_samples, render=cfg.render,
+    return CameraSensor(cam, tracker=Tracker(TrackerParams(median_px=cfg.tracker_median_px)),
+                        blur_samples=cfg.blur_samples, render=cfg.render,
                         style=RenderStyle(marker_radius_m=cfg.marker_radius_m, noise_sigma=cfg.noise_std),
                         faults=FrameFaults(drop_prob=faults.drop_prob, occlusions_s=faults.occlusions_s,
                                            salt_pepper=faults.salt_pepper),

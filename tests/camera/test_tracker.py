@@ -138,3 +138,27 @@ def test_an_empty_frame_is_refused_with_its_shape():
     from vsbase.errors import ParameterError
     with pytest.raises(ParameterError, match=r"shape \(0, 0\)"):
         Tracker().track(np.zeros((0, 0), np.uint8))
+
+
+def test_median_prefilter_sees_through_salt_and_pepper():
+    # 5 % of the pixels at 0/255: the plain tracker finds "several candidates"; a 3×3 median recovers
+    # the marker. Measured over 200 frames: 0.091 px RMS (the salt left inside the marker's window after
+    # the median), against 0.011 px for the median on clean frames; bound 0.15 px over these 40
+    from camera import PinholeCamera
+    cam = PinholeCamera.looking_down((0.0, 0.0), height_m=0.5, scale_px_per_m=1800.0)
+    rng = np.random.default_rng(1)
+    r = Renderer(cam, RenderStyle(salt_pepper=0.05))
+    r.reset(rng)
+    plain, med = Tracker(), Tracker(TrackerParams(median_px=3))
+    errs, plain_invalid = [], 0
+    for _ in range(40):
+        uv = 64.0 + rng.uniform(-20, 20, 2)
+        frame = r.render_px(uv[None, :], 4.5)
+        plain.reset()
+        plain_invalid += not plain.track(frame).valid
+        med.reset()
+        res = med.track(frame)
+        assert res.valid, res.reason
+        errs.append(np.hypot(*(res.uv_px - uv)))
+    assert plain_invalid > 20
+    assert np.sqrt(np.mean(np.square(errs))) < 0.15

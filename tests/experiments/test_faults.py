@@ -209,3 +209,14 @@ def test_plant_divergence_and_singularity_stop_with_exit_4_and_the_log(tmp_path,
     assert np.all(np.isfinite(log["q1"]))  # nothing invented after the fault
     assert events[-1]["kind"] == "error" and error in events[-1]["detail"]
     assert float(events[-1]["t_s"]) == pytest.approx(0.1)
+
+
+def test_salt_and_pepper_with_the_median_prefilter_keeps_tracking(tmp_path):
+    from vservo import experiment
+    from vservo.session import execute
+    exp = experiment.get("square")
+    cfg = exp.resolve_config(None, ["duration_s=1.5", "faults.salt_pepper=0.05", "camera.tracker_median_px=3"])
+    o = execute(exp, cfg, tmp_path / "r", progress=False, echo=lambda s: None)
+    assert o.exit_code == 0 and o.summary["invalid_frames"] == 0
+    assert o.summary["max_error_before_switch_px"] < 0.5
+
