@@ -67,6 +67,7 @@ What a run does when something goes wrong, and what it records (``events`` in
 from __future__ import annotations
 
 import contextlib
+import math
 from dataclasses import dataclass
 from typing import Iterator, Mapping
 
@@ -75,6 +76,7 @@ from vsbase.params import (check_choice, check_finite, check_int, check_multiple
                            check_positive, check_range)
 from vservo.filters import METHODS
 from vservo.ibvs import POLICIES
+from vservo.references import SquareWaveParams, SquareWaveReference
 
 #: longest run [s] (the log is preallocated: 1 h at 1 kHz is about 1 GB)
 MAX_DURATION_S = 3600.0
@@ -270,6 +272,14 @@ class SquareReferenceConfig:
         check_positive("reference.frequency_hz", self.frequency_hz)
         check_finite("reference.phase_v_deg", self.phase_v_deg)
         check_nonnegative("reference.prefilter_rad_s", self.prefilter_rad_s)
+
+    def build(self, center_px, dt_s: float) -> SquareWaveReference:
+        """The reference generator around ``center_px`` [px], stepped every ``dt_s`` [s]."""
+        return SquareWaveReference(SquareWaveParams(
+            center_px=(float(center_px[0]), float(center_px[1])),
+            amplitude_px=(self.amplitude_px, self.amplitude_px),
+            frequency_hz=(self.frequency_hz, self.frequency_hz),
+            phase_rad=(0.0, math.radians(self.phase_v_deg)), prefilter_rad_s=self.prefilter_rad_s), dt_s=dt_s)
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,6 @@ from vsbase.params import check_choice, check_int, check_nonnegative, check_posi
 from vsbase.planar import PlanarCamera
 from vservo.experiment import Experiment
 from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
-from vservo.references import SquareWaveParams, SquareWaveReference
 from vservo.runlog import RunLog
 from vservo.session import prepare_out_dir, write_json
 
@@ -128,10 +127,7 @@ class ReplayExperiment(Experiment):
         center = ((w - 1) / 2.0, (h - 1) / 2.0)
         est = PlanarCamera(h_px_per_m=1.0, theta_rad=math.radians(c.rotation_deg), handedness=c.handedness,
                            c_px=center)
-        ref = SquareWaveReference(SquareWaveParams(
-            center_px=center, amplitude_px=(r.amplitude_px, r.amplitude_px),
-            frequency_hz=(r.frequency_hz, r.frequency_hz), phase_rad=(0.0, math.radians(r.phase_v_deg)),
-            prefilter_rad_s=r.prefilter_rad_s), dt_s=c.control_dt_s)
+        ref = r.build(center, c.control_dt_s)
         frame_period = float(np.median(np.diff(table.t_s)))
         ctrl = IBVSPID(IBVSPIDGains(c.a, c.k1, c.k2, c.k3), model, est, ref, control_dt_s=c.control_dt_s,
                        frame_period_s=max(frame_period, c.control_dt_s),

@@ -27,7 +27,6 @@ from vservo.certificate import certify
 from vservo.experiment import Experiment, Setup
 from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
 from vservo.loop import LoopOptions, RunResult
-from vservo.references import SquareWaveParams, SquareWaveReference
 from vservo.timing import Schedule
 
 #: the runner's and the camera's bare names → the configuration keys that set them
@@ -164,10 +163,7 @@ class SquareExperiment(Experiment):
                            latency_s=cfg.camera.latency_s + 0.5 * cfg.camera.exposure_s,
                            control_dt_s=cfg.control_dt_s, discretization=c.discretization,
                            gravity_compensation=c.gravity_compensation)
-        ref = SquareWaveReference(SquareWaveParams(
-            center_px=(float(center[0]), float(center[1])), amplitude_px=(r.amplitude_px, r.amplitude_px),
-            frequency_hz=(r.frequency_hz, r.frequency_hz), phase_rad=(0.0, math.radians(r.phase_v_deg)),
-            prefilter_rad_s=r.prefilter_rad_s), dt_s=cfg.control_dt_s)
+        ref = r.build(center, cfg.control_dt_s)
         options = IBVSPIDOptions(discretization=c.discretization, invalid_policy=c.invalid_policy,
                                  lost_timeout_s=c.lost_timeout_s, decay_tau_s=c.decay_tau_s,
                                  anti_windup=c.anti_windup,

@@ -128,11 +128,11 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
     except ConfigurationRefused as exc:  # refused while configuring: still say why, on disk
         out = prepare_out_dir(out_dir)
         _write_config(out, exp, cfg)
-        write_json(out / "summary.json", {
-            "experiment": exp.name, "status": "refused", "error": str(exc), "certified": False,
-            "certificate": None if exc.certificate is None else exc.certificate.to_dict()})
+        refused = {"experiment": exp.name, "status": "refused", "error": str(exc), "certified": False,
+                   "certificate": None if exc.certificate is None else exc.certificate.to_dict()}
+        write_json(out / "summary.json", refused)
         echo(f"refused: {exc}; summary in {out}")
-        return Outcome(EXIT_REFUSED, {"status": "refused", "error": str(exc)}, out)
+        return Outcome(EXIT_REFUSED, refused, out)
     out = prepare_out_dir(out_dir)
     _write_config(out, exp, cfg)
     cert = setup.certificate
