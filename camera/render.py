@@ -16,14 +16,18 @@ shift=8)`` (≈ 0.02 px in v).  Motion blur averages ``c`` over the ``k``
 sampled positions of the exposure.  The pixel is blended
 ``I ← I + (marker − I)·c̄``.
 
-Links and the target are drawn at grey levels (default 48) below the
-tracker's default weight floor (half-way between the background estimate and
+Links (width ``link_width_px``) and the target cross (width 1 px) are
+capsules with the same kind of coverage, ``clip(w/2 + ½ − d, 0, 1)`` with
+``d`` the distance to the segment, blended in order before the marker, at grey
+levels (default 48) below the tracker's default weight floor (half-way between the background estimate and
 the threshold 128, ≈ 72), so they create no candidate blob and add no weight to
 the centroid.  Noise: additive Gaussian ``σ`` [grey levels], then optional
 salt-and-pepper (a fraction of pixels set to 0 or 255), both from the
 generator given to :meth:`Renderer.reset` (seeded runs are reproducible).
 
-The returned frame is an internal buffer reused by the next call (no
+The pixel loops are compiled kernels (:func:`camera.kernels.render_grey`,
+about 7 µs for the square's frame with 3 blur samples and 6 links).  The
+returned frame is an internal buffer reused by the next call (no
 allocation per frame): copy it if you keep it.
 """
 
@@ -35,14 +39,16 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from camera.kernels import render_grey, render_plane
 from camera.pinhole import PinholeCamera
 from vsbase.errors import ParameterError
 from vsbase.params import check_choice, check_int, check_nonnegative, check_positive, check_range
 
 __all__ = ["RenderStyle", "Renderer"]
 
-_SHIFT = 8                      # fractional bits for cv2 drawing (1/256 px)
-_ONE = 1 << _SHIFT
+_NO_POINTS = np.empty((0, 2))
+_NO_LINKS = np.empty((0, 2, 2))
+_NO_SEGMENTS = np.empty((0, 6))
 
 
 @dataclass(frozen=True)
@@ -109,21 +115,12 @@ class Renderer:
         self._grey = np.empty((H, W), np.uint8)
         self._bgr = np.empty((H, W, 3), np.uint8) if self.style.color == "bgr" else None
         self._noise = np.empty((H, W), np.float32) if self.style.noise_sigma > 0 else None
-        self._xs = np.arange(W, dtype=np.float64)
-        self._ys = np.arange(H, dtype=np.float64)[:, None]
-        self._xr = np.arange(max(H, W), dtype=np.float64)
         if camera.has_distortion:
             self._H = None
         else:   # [U, V, Z_C] = K [r1 r2 t] [x, y, 1]  (plane z = 0)
             Rt = np.column_stack([camera.R_CW[:, 0], camera.R_CW[:, 1], camera.t_C])
-            self._H = (camera.K @ Rt).tolist()
+            self._H = camera.K @ Rt
         self._f = math.sqrt(camera.fx * camera.fy)
-        bg, M = float(self.style.background), float(self.style.marker)
-        self._B = M - bg                               # may be < 0 (dark marker)
-        self._Bxs = self._B * self._xs
-        self._Bys = self._B * self._ys
-        self._bg0 = bg + 0.5                           # + 0.5: round on the uint8 cast
-        self._lo, self._hi = min(bg, M), max(bg, M) + 0.5
         self._rng = np.random.default_rng(0)
         #: true centroid [px] of the marker drawn by the last call (mean of the sample images)
         self.last_marker_uv_px = np.full(2, np.nan)
@@ -149,8 +146,21 @@ class Renderer:
         if P.ndim != 2 or P.shape[1] != 2 or P.shape[0] < 1:
             raise ParameterError(f"p_WE_samples with shape {np.shape(p_WE_samples)} is not allowed: "
                                  "expected (k, 2) [m], k >= 1")
-        samples = self._project_samples(P) if draw_marker else []
-        return self._compose(samples, self._links_px(links_W), target_px, salt_pepper)
+        if self._H is None:          # distortion: project in Python, draw in pixels
+            samples = self._project_samples(P) if draw_marker else []
+            return self._compose(samples, self._links_px(links_W), target_px, salt_pepper)
+        st = self.style
+        L = _NO_LINKS if links_W is None else np.asarray(links_W, dtype=float)
+        if L.ndim != 3 or L.shape[1:] != (2, 2):
+            raise ParameterError(f"links_W with shape {np.shape(links_W)} is not allowed: "
+                                 "expected (n, 2, 2) segment end points [m]")
+        extra = _NO_SEGMENTS if target_px is None else self._target_segments(target_px)
+        uv = np.empty(2)
+        render_plane(self._grey, st.background, self._H, st.marker_radius_m * self._f,
+                     P if draw_marker else _NO_POINTS, L, float(st.links), 0.5 * st.link_width_px, extra,
+                     float(st.marker), uv)
+        self.last_marker_uv_px = uv
+        return self._finish(salt_pepper)
 
     def render_px(self, uv_samples_px: np.ndarray | None, radius_px, *, links_px=None,
                   target_px=None, salt_pepper: float | None = None) -> np.ndarray:
@@ -172,17 +182,9 @@ class Renderer:
 
     # ------------------------------------------------------------------ internals
     def _project_samples(self, P: np.ndarray) -> list[tuple[float, float, float]]:
-        """``(u, v, r_px)`` of each sample in front of the camera."""
+        """``(u, v, r_px)`` of each sample in front of the camera (the camera with distortion)."""
         rm = self.style.marker_radius_m
         out = []
-        if self._H is not None:          # no distortion: plane homography, scalar math
-            (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = self._H
-            for x, y in P.tolist():
-                z = h20 * x + h21 * y + h22
-                if z > 0.0:
-                    out.append(((h00 * x + h01 * y + h02) / z, (h10 * x + h11 * y + h12) / z,
-                                rm * self._f / z))
-            return out
         uv = self.camera.project(P)
         r = rm * self.camera.scale_px_per_m(P)
         for (u, v), rr in zip(uv.tolist(), r.tolist()):
@@ -193,37 +195,38 @@ class Renderer:
     def _compose(self, samples, links_px, target_px, salt_pepper) -> np.ndarray:
         st = self.style
         img = self._grey
-        img.fill(st.background)
-        plain = True
+        segs = []
         if links_px is not None:
-            H, W = img.shape
-            m = st.link_width_px + 2.0     # beyond the line's half width, caps and anti-aliasing
-            for ax, ay, bx, by in links_px:
-                if math.isfinite(ax) and math.isfinite(ay) and math.isfinite(bx) and math.isfinite(by):
-                    plain = False          # drawn (even if it misses the frame, as before)
-                    if _meets_rect(ax, ay, bx, by, -m, -m, W - 1.0 + m, H - 1.0 + m):
-                        cv2.line(img, _fix2(ax, ay), _fix2(bx, by), st.links, st.link_width_px, cv2.LINE_AA,
-                                 _SHIFT)
+            g, w = float(st.links), 0.5 * st.link_width_px
+            segs = [(ax, ay, bx, by, g, w) for ax, ay, bx, by in links_px]
         if target_px is not None:
-            t = np.asarray(target_px, dtype=float).ravel()
-            if t.shape != (2,):
-                raise ParameterError(f"target_px = {target_px!r} is not allowed: expected (u, v) [px]")
-            if np.all(np.isfinite(t)):
-                d = st.target_arm_px
-                cv2.line(img, _fix(t - (d, 0)), _fix(t + (d, 0)), st.target, 1, cv2.LINE_AA, _SHIFT)
-                cv2.line(img, _fix(t - (0, d)), _fix(t + (0, d)), st.target, 1, cv2.LINE_AA, _SHIFT)
-                plain = False
-        if len(samples) == 1 and plain:
-            u, v, r = samples[0]
-            self._draw_one(u, v, r)
-            self.last_marker_uv_px = np.array([u, v])
-        elif samples:
-            self._draw_disc(samples, plain)
-            k = len(samples)
+            segs += self._target_segments(target_px).tolist()
+        segments = np.array(segs, dtype=float).reshape(-1, 6)
+        disc = np.array(samples, dtype=float).reshape(-1, 3)
+        render_grey(img, st.background, segments, disc, float(st.marker))
+        k = len(samples)
+        if k == 1:
+            self.last_marker_uv_px = disc[0, :2].copy()
+        elif k:
             self.last_marker_uv_px = np.array([sum(s[0] for s in samples) / k,
                                                sum(s[1] for s in samples) / k])
         else:
             self.last_marker_uv_px = np.full(2, np.nan)
+        return self._finish(salt_pepper)
+
+    def _target_segments(self, target_px) -> np.ndarray:
+        """The target cross as two pixel segments (rows of :func:`camera.kernels.render_grey`)."""
+        t = np.asarray(target_px, dtype=float).ravel()
+        if t.shape != (2,):
+            raise ParameterError(f"target_px = {target_px!r} is not allowed: expected (u, v) [px]")
+        u, v = t.tolist()
+        d, g = self.style.target_arm_px, float(self.style.target)
+        return np.array([(u - d, v, u + d, v, g, 0.5), (u, v - d, u, v + d, g, 0.5)])
+
+    def _finish(self, salt_pepper) -> np.ndarray:
+        """Noise, salt-and-pepper and the colour conversion of the drawn grey frame."""
+        st = self.style
+        img = self._grey
         if self._noise is not None:
             self._rng.standard_normal(dtype=np.float32, out=self._noise)
             cv2.scaleAdd(self._noise, st.noise_sigma, img.astype(np.float32), self._noise)
@@ -244,129 +247,12 @@ class Renderer:
         return img
 
     def _links_px(self, links_W) -> list | None:
-        """Segments ``[(u0, v0, u1, v1), ...]`` [px] of ``links_W`` (n, 2, 2) [m] (NaN behind the camera)."""
+        """Segments ``[(u0, v0, u1, v1), ...]`` [px] of ``links_W`` (n, 2, 2) [m] (NaN behind the camera;
+        the camera with distortion)."""
         if links_W is None:
             return None
         L = np.asarray(links_W, dtype=float)
         if L.ndim != 3 or L.shape[1:] != (2, 2):
             raise ParameterError(f"links_W with shape {np.shape(links_W)} is not allowed: "
                                  "expected (n, 2, 2) segment end points [m]")
-        if self._H is None:
-            return self.camera.project(L.reshape(-1, 2)).reshape(-1, 4).tolist()
-        (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = self._H
-        out = []
-        nan = math.nan
-        for x0, y0, x1, y1 in L.reshape(-1, 4).tolist():
-            z0 = h20 * x0 + h21 * y0 + h22
-            z1 = h20 * x1 + h21 * y1 + h22
-            if z0 > 0.0 and z1 > 0.0:
-                out.append(((h00 * x0 + h01 * y0 + h02) / z0, (h10 * x0 + h11 * y0 + h12) / z0,
-                            (h00 * x1 + h01 * y1 + h02) / z1, (h10 * x1 + h11 * y1 + h12) / z1))
-            else:
-                out.append((nan, nan, nan, nan))
-        return out
-
-    def _draw_one(self, u: float, v: float, r: float) -> None:
-        """One disc on a uniform background (the fast path, no blending needed).
-
-        ``bg + (M − bg)·clip(r + ½ − d, 0, 1)`` is written directly as
-        ``clip(A − B d, bg, M)`` with ``B = M − bg``, ``A = bg + B (r + ½)``;
-        the distances are computed pre-scaled by B (``_Bxs = B·x``).
-        """
-        H, W = self._grey.shape
-        R = r + 1.0
-        x0 = int(u - R)                     # floor for u − R >= 0; clipped below
-        y0 = int(v - R)
-        x1 = int(u + R) + 2
-        y1 = int(v + R) + 2
-        x0 = x0 if x0 > 0 else 0
-        y0 = y0 if y0 > 0 else 0
-        x1 = x1 if x1 < W else W
-        y1 = y1 if y1 < H else H
-        if x1 <= x0 or y1 <= y0:
-            return
-        B, lo, hi = self._B, self._lo, self._hi
-        d = np.hypot(self._Bxs[x0:x1] - B * u, self._Bys[y0:y1] - B * v)     # |B|·d
-        if B > 0:
-            np.subtract(self._bg0 + B * (r + 0.5), d, out=d)
-        else:
-            np.add(d, self._bg0 + B * (r + 0.5), out=d)
-        np.maximum(d, lo, out=d)
-        np.minimum(d, hi, out=d)
-        self._grey[y0:y1, x0:x1] = d
-
-    def _draw_disc(self, samples, plain: bool) -> None:
-        """Blend the blur-averaged analytic coverage of the discs into the grey buffer."""
-        H, W = self._grey.shape
-        if len(samples) == 1:
-            u, v, r = samples[0]
-            umin = umax = u
-            vmin = vmax = v
-            R = r + 1.0
-        else:
-            us, vs, rs = zip(*samples)
-            umin, umax, vmin, vmax, R = min(us), max(us), min(vs), max(vs), max(rs) + 1.0
-        x0 = max(int(math.floor(umin - R)), 0)
-        x1 = min(int(math.ceil(umax + R)) + 1, W)
-        y0 = max(int(math.floor(vmin - R)), 0)
-        y1 = min(int(math.ceil(vmax + R)) + 1, H)
-        if x1 <= x0 or y1 <= y0:
-            return
-        patch = self._grey[y0:y1, x0:x1]
-        k = len(samples)
-        S = np.array(samples)
-        # d = |(x, y) − (u, v)| for every sample at once, from the separable squares (sqrt of the
-        # sum instead of hypot: it can differ in the last bit, which changed no pixel of 20,000
-        # random blurred frames); then the coverage clip(r + ½ − d, 0, 1), averaged in sample order
-        dx = np.subtract.outer(S[:, 0], self._xr[x0:x1])
-        dx *= dx
-        dy = np.subtract.outer(S[:, 1], self._xr[y0:y1])
-        dy *= dy
-        d = np.add(dx[:, None, :], dy[:, :, None])
-        np.sqrt(d, out=d)
-        np.subtract((S[:, 2] + 0.5)[:, None, None], d, out=d)
-        np.maximum(d, 0.0, out=d)
-        np.minimum(d, 1.0, out=d)
-        cov = d[0] if k == 1 else np.add.reduce(d, axis=0)
-        if k > 1:
-            cov *= 1.0 / k
-        out = patch.astype(np.float64)
-        blend = float(self.style.marker) - out
-        blend *= cov
-        out += blend
-        out += 0.5
-        patch[...] = out
-
-
-def _meets_rect(ax: float, ay: float, bx: float, by: float, x0: float, y0: float, x1: float,
-                y1: float) -> bool:
-    """Whether the segment ``a–b`` meets the rectangle ``[x0, x1] × [y0, y1]`` (Liang–Barsky)."""
-    dx, dy = bx - ax, by - ay
-    lo, hi = 0.0, 1.0
-    for p, q in ((-dx, ax - x0), (dx, x1 - ax), (-dy, ay - y0), (dy, y1 - ay)):
-        if p == 0.0:
-            if q < 0.0:
-                return False
-        else:
-            r = q / p
-            if p < 0.0:
-                if r > hi:
-                    return False
-                if r > lo:
-                    lo = r
-            else:
-                if r < lo:
-                    return False
-                if r < hi:
-                    hi = r
-    return True
-
-
-def _fix2(x: float, y: float) -> tuple[int, int]:
-    """A point [px] as cv2 fixed-point integers with ``_SHIFT`` fractional bits."""
-    return (int(round(x * _ONE)), int(round(y * _ONE)))
-
-
-def _fix(p) -> tuple[int, int]:
-    """A point [px] as cv2 fixed-point integers with ``_SHIFT`` fractional bits."""
-    return (int(round(float(p[0]) * _ONE)), int(round(float(p[1]) * _ONE)))
+        return self.camera.project(L.reshape(-1, 2)).reshape(-1, 4).tolist()

@@ -31,6 +31,11 @@ Per frame:
    levels.
    ``weighting="binary"`` uses the plain blob centroid instead (quantised:
    ~0.1 px errors).
+
+Steps 2–4 run in one compiled kernel (:func:`camera.kernels.track_region`,
+checked against the OpenCV pipeline in ``tests/camera/test_kernels.py``);
+OpenCV does the colour conversion, the inversion, the median filter and the
+Otsu threshold.
 """
 
 from __future__ import annotations
@@ -41,6 +46,8 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from camera.kernels import IMAGE_BORDER, NO_BLOB, NO_PIXELS, ROI_BORDER, SEVERAL, TOO_LARGE, TOO_SMALL, VALID, \
+    track_region
 from vsbase.errors import ParameterError
 from vsbase.measurement import Measurement
 from vsbase.params import check_choice, check_int, check_nonnegative, check_positive
@@ -49,8 +56,6 @@ __all__ = ["TrackerParams", "TrackResult", "Tracker"]
 
 _NAN2 = np.array([np.nan, np.nan])
 _NAN2.setflags(write=False)
-#: _FLOOR_LUTS[f][i] = max(i − f, 0): the grey weights for floor f
-_FLOOR_LUTS = np.clip(np.arange(256)[None, :] - np.arange(256)[:, None], 0, 255).astype(np.uint8)
 _BG_REFRESH = 32
 _U8 = np.dtype(np.uint8)
 
@@ -171,6 +176,14 @@ class Tracker:
         self._T = self.params.threshold if not self._dark else 255 - self.params.threshold
         self._bg: float | None = None
         self._bg_age = 0
+        p = self.params
+        #: the kernel's arguments (see camera.kernels.track_region); the window is set per search
+        self._geom = np.array([0, 0, 0, 0, 0, 0, 0, p.reject_border, p.pad_px, p.speck_area_px, self._T,
+                               p.weighting == "grey"], dtype=np.int64)
+        self._crit = np.array([p.min_area_px, p.max_area_px,
+                               -1.0 if p.weight_floor is None else p.weight_floor, -1.0])
+        self._out = np.empty(6)
+        self._cand = np.empty(64, dtype=np.int64)
 
     def reset(self) -> None:
         """Forget the last position: the next frame is searched in full."""
@@ -221,71 +234,41 @@ class Tracker:
             region = cv2.bitwise_not(region)
         if p.median_px:
             region = cv2.medianBlur(region, p.median_px)
+        T = self._T
         if p.threshold_mode == "otsu":
-            T, binary = cv2.threshold(region, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
-            if T < p.otsu_min:
-                T, binary = cv2.threshold(region, p.otsu_min, 255, cv2.THRESH_BINARY)
+            T = int(cv2.threshold(region, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)[0])
+            T = T if T >= p.otsu_min else p.otsu_min
+        auto_floor = p.weight_floor is None
+        # background estimate: refreshed on full-frame searches and every _BG_REFRESH frames
+        new_bg = auto_floor and (search == "full" or self._bg is None or self._bg_age >= _BG_REFRESH)
+        geom, crit, out = self._geom, self._crit, self._out
+        geom[0], geom[1], geom[2], geom[3], geom[4], geom[5] = x0, y0, x1, y1, W, H
+        geom[6], geom[10] = search == "roi", T
+        crit[3] = -1.0 if new_bg or not auto_floor else self._bg
+        status = track_region(region, geom, crit, out, self._cand)
+        thr_report = float(T if not self._dark else 255 - T)
+        if status == VALID or status == NO_PIXELS:
+            if new_bg:
+                self._bg, self._bg_age = float(out[5]), 0
+            self._bg_age += 1
+        if status == VALID:
+            return TrackResult(np.array([out[0], out[1]]), True, "", int(out[2]), thr_report, search)
+        area, n_specks, n_cand = int(out[2]), int(out[3]), int(out[4])
+        if status == NO_BLOB:
+            reason = "no blob above the threshold"
+        elif status == SEVERAL:
+            areas = sorted(self._cand[:min(n_cand, self._cand.size)].tolist())[::-1][:5]
+            reason = f"several candidates ({n_cand} blobs, areas {areas} px)"
+        elif status == TOO_SMALL:
+            reason = f"blob too small ({area} px < min_area_px = {p.min_area_px:g})"
+        elif status == TOO_LARGE:
+            reason = f"blob too large ({area} px > max_area_px = {p.max_area_px:g})"
+        elif status == ROI_BORDER:
+            reason = "blob touches the ROI border"
+        elif status == IMAGE_BORDER:
+            reason = "blob touches the image border (partly out of view)"
         else:
-            T, binary = cv2.threshold(region, self._T, 255, cv2.THRESH_BINARY)
-        n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8,
-                                                                    ltype=cv2.CV_16U)
-        st1 = stats[1].tolist() if n == 2 else None
-        if st1 is not None and st1[4] > p.speck_area_px:       # the usual case: one blob
-            i, n_specks = 1, 0
-        else:
-            areas = stats[1:, cv2.CC_STAT_AREA]
-            cand = np.flatnonzero(areas > p.speck_area_px)
-            n_specks = (n - 1) - cand.size
-            i = int(cand[0]) + 1 if cand.size == 1 else 0
-            st1 = stats[i].tolist()
-
-        def invalid(reason, area=0):
-            if n_specks:
-                reason += f" ({n_specks} specks of <= {p.speck_area_px} px ignored)"
-            thr_report = T if not self._dark else 255.0 - T
-            return TrackResult(_NAN2, False, reason, int(area), float(thr_report), search)
-
-        if i == 0:
-            if cand.size == 0:
-                return invalid("no blob above the threshold")
-            return invalid(f"several candidates ({cand.size} blobs, areas "
-                           f"{sorted(int(a) for a in areas[cand])[::-1][:5]} px)")
-        bx, by, bw, bh, area = st1
-        if area < p.min_area_px:
-            return invalid(f"blob too small ({area} px < min_area_px = {p.min_area_px:g})", area)
-        if area > p.max_area_px:
-            return invalid(f"blob too large ({area} px > max_area_px = {p.max_area_px:g})", area)
-        rw, rh = x1 - x0, y1 - y0
-        if search == "roi" and ((bx == 0 and x0 > 0) or (by == 0 and y0 > 0)
-                                or (bx + bw == rw and x1 < W) or (by + bh == rh and y1 < H)):
-            return invalid("blob touches the ROI border", area)
-        if p.reject_border and (bx + x0 == 0 or by + y0 == 0 or bx + bw + x0 == W
-                                or by + bh + y0 == H):
-            return invalid("blob touches the image border (partly out of view)", area)
-        if p.weighting == "binary":
-            u, v = float(cents[i, 0]), float(cents[i, 1])
-        else:
-            if p.weight_floor is not None:
-                floor = float(p.weight_floor)
-            else:
-                # background estimate: refreshed on full-frame searches and every
-                # _BG_REFRESH frames (the ROI's below-threshold mean).
-                if search == "full" or self._bg is None or self._bg_age >= _BG_REFRESH:
-                    self._bg = cv2.mean(region, mask=cv2.bitwise_not(binary))[0]
-                    self._bg_age = 0
-                self._bg_age += 1
-                floor = 0.5 * (self._bg + T)
-            px0, py0 = max(bx - p.pad_px, 0), max(by - p.pad_px, 0)
-            px1, py1 = min(bx + bw + p.pad_px, rw), min(by + bh + p.pad_px, rh)
-            # w = max(I - f, 0) through a look-up table (f rounded to a grey level)
-            w = cv2.LUT(region[py0:py1, px0:px1], _FLOOR_LUTS[min(max(int(round(floor)), 0), 255)])
-            if n > 2:   # zero the specks inside the window
-                lab = labels[py0:py1, px0:px1]
-                w[(lab != 0) & (lab != i)] = 0
-            m = cv2.moments(w)
-            if m["m00"] <= 0.0:
-                return invalid("no marker pixels above the weight floor", area)
-            u = m["m10"] / m["m00"] + px0
-            v = m["m01"] / m["m00"] + py0
-        return TrackResult(np.array([u + x0, v + y0]), True, "", area,
-                           float(T if not self._dark else 255.0 - T), search)
+            reason = "no marker pixels above the weight floor"
+        if n_specks:
+            reason += f" ({n_specks} specks of <= {p.speck_area_px} px ignored)"
+        return TrackResult(_NAN2, False, reason, area, thr_report, search)

@@ -28,10 +28,13 @@ if _FAST:   # the C getters behind Body.angle, .angular_velocity, .position, .ro
     _angle, _omega = _lib.cpBodyGetAngle, _lib.cpBodyGetAngularVelocity
     _pos, _rot = _lib.cpBodyGetPosition, _lib.cpBodyGetRotation
 
+from robots import chipmunk_loop
 from vsbase.errors import ParameterError, SimulationDiverged
 from vsbase.params import check_finite, check_int, check_nonnegative, check_positive
 
 _F64 = np.dtype(np.float64)
+#: the substep loop runs compiled (robots.chipmunk_loop) when it can
+_COMPILED = _FAST and chipmunk_loop.AVAILABLE
 
 __all__ = ["PlantOptions", "PymunkPlant", "link_body", "place_link"]
 
@@ -113,11 +116,24 @@ def _pose(body):
     return p.x, p.y, c, s
 
 
-def segment_points(body, l0x: float, l0y: float, l1x: float, l1y: float) -> tuple:
-    """World coordinates ``(x0, y0, x1, y1)`` of two body-local points (one pose read)."""
-    px, py, c, s = _pose(body)
-    return (px + c * l0x - s * l0y, py + s * l0x + c * l0y,
-            px + c * l1x - s * l1y, py + s * l1x + c * l1y)
+def segment_points(bodies) -> np.ndarray:
+    """World end points (n, 2, 2) [m] of segments on the bodies' local x axes.
+
+    ``bodies``: ``(body, l0, l1)`` per segment, from the body-local point
+    ``(l0, 0)`` to ``(l1, 0)`` (one pose read per body).
+    """
+    flat = []
+    if _FAST:
+        for body, l0, l1 in bodies:
+            cb = body._body
+            p, r = _pos(cb), _rot(cb)
+            px, py, c, s = p.x, p.y, r.x, r.y
+            flat += (px + c * l0, py + s * l0, px + c * l1, py + s * l1)
+    else:
+        for body, l0, l1 in bodies:
+            px, py, c, s = _pose(body)
+            flat += (px + c * l0, py + s * l0, px + c * l1, py + s * l1)
+    return np.array(flat).reshape(-1, 2, 2)
 
 
 class PymunkPlant:
@@ -205,6 +221,10 @@ class PymunkPlant:
         self._ee = ee
         self._cspace = self._space._space if _FAST else None
         self._cbodies = tuple(b._body for b in self._active) if _FAST else ()
+        self._compiled = _FAST and _COMPILED
+        if self._compiled:   # addresses for the compiled loop (valid while the space and bodies live)
+            self._pspace = chipmunk_loop.pointer(self._cspace)
+            self._pbodies = np.array([chipmunk_loop.pointer(b) for b in self._cbodies], dtype=np.uint64)
 
     # ------------------------------------------------------------------ options
     def set_disturbance(self, f_W) -> None:
@@ -240,7 +260,9 @@ class PymunkPlant:
                 taus = [float(t) for t in (tau_Nm.tolist() if type(tau_Nm) is np.ndarray else tau_Nm)]
             except (TypeError, ValueError):
                 taus = []
-        if len(taus) != self.n_active or not all(math.isfinite(t) for t in taus):
+        # a finite sum means finite terms (an inf or NaN term makes it inf or NaN); else check each
+        if len(taus) != self.n_active or (not math.isfinite(sum(taus))
+                                          and not all(math.isfinite(t) for t in taus)):
             raise ParameterError(f"tau_Nm = {tau_Nm!r} is not allowed: expected {self.n_active} finite "
                                  "torques [N·m]")
         if type(n_substeps) is not int:
@@ -255,25 +277,14 @@ class PymunkPlant:
         dt = self.physics_dt_s
         if self._friction or self._disturbed:
             self._step_loaded(taus, n_substeps, dt)
-        elif _FAST:
-            # plain loop on the cffi calls: no per-substep allocation
-            cspace, cstep, set_t = self._cspace, _lib.cpSpaceStep, _lib.cpBodySetTorque
-            if self.n_active == 2:
-                b0, b1 = self._cbodies
-                t0, t1 = taus
-                for _ in range(n_substeps):
-                    set_t(b0, t0)
-                    set_t(b1, t1)
-                    cstep(cspace, dt)
-            else:
-                b0, b1, b2 = self._cbodies
-                t0, t1, t2 = taus
-                for _ in range(n_substeps):
-                    set_t(b0, t0)
-                    set_t(b1, t1)
-                    set_t(b2, t2)
-                    cstep(cspace, dt)
-        else:
+        elif self._compiled:
+            w = chipmunk_loop.substeps(chipmunk_loop.ADDRESSES, self._pspace, self._pbodies,
+                                       np.array(taus), dt, n_substeps)
+            self._n_substeps += n_substeps
+            if not math.isfinite(w):
+                raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = {self.t_s:.6g} s")
+            return
+        else:   # the public API (other pymunk builds)
             for _ in range(n_substeps):
                 for body, t in zip(self._active, taus):
                     body.torque = t

@@ -95,7 +95,4 @@ class FiveBarPlant(PymunkPlant):
 
     def link_segments(self) -> np.ndarray:
         """Current link endpoints (proximal, distal) of links 2, 3, 4, 5 [m], shape (4, 2, 2)."""
-        flat = []
-        for b, r, L in self._links:
-            flat.extend(segment_points(b, -r, 0.0, L - r, 0.0))
-        return np.array(flat).reshape(4, 2, 2)
+        return segment_points([(b, -r, L - r) for b, r, L in self._links])

@@ -111,7 +111,4 @@ class ThreeRRRPlant(PymunkPlant):
     def link_segments(self) -> np.ndarray:
         """Current link endpoints of proximal 1–3 then distal 1–3 [m], shape (6, 2, 2)."""
         h = 0.5 * self.params.L_m
-        flat = []
-        for b in self._prox + self._dist:
-            flat.extend(segment_points(b, -h, 0.0, h, 0.0))
-        return np.array(flat).reshape(6, 2, 2)
+        return segment_points([(b, -h, h) for b in self._prox + self._dist])

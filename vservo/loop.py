@@ -184,10 +184,8 @@ def fast_method(obj, fast: str, *slow: str):
 
 
 def _all_finite(values: list) -> bool:
-    for v in values:
-        if not math.isfinite(v):
-            return False
-    return True
+    # a finite sum means finite terms (an inf or NaN term makes it inf or NaN); else check each
+    return math.isfinite(sum(values)) or all(math.isfinite(v) for v in values)
 
 
 def _xy_reader(plant: Plant) -> Callable[[], tuple]:

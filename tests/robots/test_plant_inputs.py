@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import robots
+from robots import chipmunk_loop
 import robots.pymunk_common as pc
 from vsbase.errors import ParameterError
 
@@ -38,12 +39,15 @@ def test_a_closed_plant_refuses_to_step_until_reset():
 
 @pytest.mark.parametrize("name", ["five_bar", "three_rrr"])
 def test_public_api_fallback_gives_the_same_trajectory(name, monkeypatch):
-    # the fast paths call pymunk's private cffi layer; without it the public API must agree exactly
+    # the fast paths call pymunk's private cffi layer (and the compiled substep loop of
+    # robots.chipmunk_loop calls its C functions); without them the public API must agree exactly
     model = getattr(robots, name)()
+    paths = []
 
     def run():
         plant = model.plant()
         plant.reset(model.home())
+        paths.append(plant._compiled)
         out = []
         for k in range(30):
             plant.step(0.02 * np.cos(0.2 * k + np.arange(model.n_active)), 4)
@@ -54,4 +58,5 @@ def test_public_api_fallback_gives_the_same_trajectory(name, monkeypatch):
     fast = run()
     monkeypatch.setattr(pc, "_FAST", False)
     slow = run()
+    assert paths == [chipmunk_loop.AVAILABLE, False]
     np.testing.assert_allclose(slow, fast, rtol=0, atol=1e-12)

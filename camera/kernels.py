@@ -1,0 +1,324 @@
+"""Compiled (numba) pixel loops of the renderer and the tracker.
+
+Each frame of a run is a few thousand pixels: a blurred disc, a few links and a
+search window.  Written as numpy/OpenCV calls that is a few dozen small calls
+per frame, whose fixed costs (≈ 1 µs each) dominate; here each job is one
+compiled loop over the pixels it touches.  The arithmetic is documented in
+:mod:`camera.render` and :mod:`camera.tracker`, which call these kernels.
+
+The kernels are compiled on first use and cached next to this file
+(``cache=True``); ``NUMBA_DISABLE_JIT=1`` runs them as plain Python (slow, but
+handy in a debugger).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["render_grey", "render_plane", "track_region", "TRACK_STATUS"]
+
+#: status codes of :func:`track_region`
+VALID, NO_BLOB, SEVERAL, TOO_SMALL, TOO_LARGE, ROI_BORDER, IMAGE_BORDER, NO_PIXELS = range(8)
+TRACK_STATUS = ("valid", "no blob", "several candidates", "blob too small", "blob too large",
+                "blob touches the ROI border", "blob touches the image border", "no marker pixels")
+
+
+# ----------------------------------------------------------------------------- renderer
+@njit(cache=True, nogil=True)
+def render_grey(img, background, segments, samples, marker_grey):  # pragma: no cover - compiled
+    """Draw a frame into ``img`` (H, W) uint8, filled with ``background`` first.
+
+    ``segments`` (n, 6): ``u0, v0, u1, v1`` [px], grey level, half-width ``w``
+    [px] — drawn in order as capsules with the coverage ``c = clip(w + ½ − d,
+    0, 1)``, ``d`` the pixel centre's distance to the segment (rows with a
+    non-finite end point are skipped); then ``samples`` (k, 3): marker discs
+    ``u, v, r`` [px], whose coverages ``clip(r + ½ − d, 0, 1)`` are averaged
+    (motion blur).  Each layer is blended ``I ← I + (grey − I)·c`` and rounded
+    to the nearest level.
+    """
+    H, W = img.shape
+    img[:, :] = background
+    for j in range(segments.shape[0]):
+        ax, ay, bx, by = segments[j, 0], segments[j, 1], segments[j, 2], segments[j, 3]
+        if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(bx) and math.isfinite(by)):
+            continue
+        grey, rho = segments[j, 4], segments[j, 5] + 0.5      # coverage is zero beyond rho
+        dx, dy = bx - ax, by - ay
+        L2 = dx * dx + dy * dy
+        inv_L2 = 0.0 if L2 == 0.0 else 1.0 / L2
+        steep = abs(dy) > abs(dx)
+        # walk the major axis; on it only a band around the line can be covered:
+        # |minor - line(major)| <= rho / cos(angle to the major axis)
+        if steep:
+            m0, m1, M, N = min(ay, by), max(ay, by), H, W
+            slope = dx / dy
+            band = rho * math.sqrt(L2) / abs(dy) + 1.0
+        else:
+            m0, m1, M, N = min(ax, bx), max(ax, bx), W, H
+            slope = 0.0 if dx == 0.0 else dy / dx
+            band = rho + 1.0 if dx == 0.0 else rho * math.sqrt(L2) / abs(dx) + 1.0
+        for a in range(max(int(math.floor(m0 - rho)), 0), min(int(math.ceil(m1 + rho)) + 1, M)):
+            c0 = (ax + slope * (a - ay)) if steep else (ay + slope * (a - ax))
+            for b in range(max(int(math.floor(c0 - band)), 0), min(int(math.ceil(c0 + band)) + 1, N)):
+                x, y = (b, a) if steep else (a, b)
+                px, py = x - ax, y - ay
+                s = (px * dx + py * dy) * inv_L2
+                s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+                ex, ey = px - s * dx, py - s * dy
+                c = rho - math.sqrt(ex * ex + ey * ey)
+                if c > 0.0:
+                    c = 1.0 if c > 1.0 else c
+                    I = float(img[y, x])
+                    img[y, x] = int(I + (grey - I) * c + 0.5)
+    k = samples.shape[0]
+    if k == 0:
+        return
+    umin, umax, vmin, vmax = samples[0, 0], samples[0, 0], samples[0, 1], samples[0, 1]
+    rmax = samples[0, 2]
+    for i in range(1, k):
+        umin = min(umin, samples[i, 0])
+        umax = max(umax, samples[i, 0])
+        vmin = min(vmin, samples[i, 1])
+        vmax = max(vmax, samples[i, 1])
+        rmax = max(rmax, samples[i, 2])
+    R = rmax + 1.0
+    x0 = max(int(math.floor(umin - R)), 0)
+    x1 = min(int(math.ceil(umax + R)) + 1, W)
+    y0 = max(int(math.floor(vmin - R)), 0)
+    y1 = min(int(math.ceil(vmax + R)) + 1, H)
+    inv_k = 1.0 / k
+    for y in range(y0, y1):
+        for x in range(x0, x1):
+            cov = 0.0
+            for i in range(k):
+                ex, ey = x - samples[i, 0], y - samples[i, 1]
+                c = samples[i, 2] + 0.5 - math.sqrt(ex * ex + ey * ey)
+                cov += 0.0 if c < 0.0 else (1.0 if c > 1.0 else c)
+            if cov > 0.0:
+                I = float(img[y, x])
+                img[y, x] = int(I + (marker_grey - I) * (cov * inv_k) + 0.5)
+
+
+@njit(cache=True, nogil=True)
+def render_plane(img, background, Hm, r_f, samples_W, links_W, link_grey, link_half_width_px, extra,
+                 marker_grey, uv_out):  # pragma: no cover - compiled
+    """:func:`render_grey` of plane points, projected by the homography ``Hm`` (3, 3).
+
+    ``[U, V, Z] = Hm [x, y, 1]``, ``(u, v) = (U, V)/Z`` [px]; a marker sample
+    ``samples_W`` (k, 2) [m] becomes a disc of radius ``r_f / Z`` [px]
+    (``r_f`` = marker radius × focal length) and is skipped behind the camera
+    (``Z <= 0``); ``links_W`` (n, 2, 2) [m] become segments of grey
+    ``link_grey`` and half-width ``link_half_width_px`` (skipped when an end
+    is behind the camera), followed by the pixel segments ``extra`` (m, 6).
+    ``uv_out`` receives the mean image of the drawn samples (NaN if none).
+    """
+    k = samples_W.shape[0]
+    disc = np.empty((k, 3))
+    nd = 0
+    for i in range(k):
+        x, y = samples_W[i, 0], samples_W[i, 1]
+        z = Hm[2, 0] * x + Hm[2, 1] * y + Hm[2, 2]
+        if z > 0.0:
+            disc[nd, 0] = (Hm[0, 0] * x + Hm[0, 1] * y + Hm[0, 2]) / z
+            disc[nd, 1] = (Hm[1, 0] * x + Hm[1, 1] * y + Hm[1, 2]) / z
+            disc[nd, 2] = r_f / z
+            nd += 1
+    n, m = links_W.shape[0], extra.shape[0]
+    segs = np.empty((n + m, 6))
+    for j in range(n):
+        for e in range(2):
+            x, y = links_W[j, e, 0], links_W[j, e, 1]
+            z = Hm[2, 0] * x + Hm[2, 1] * y + Hm[2, 2]
+            if z > 0.0:
+                segs[j, 2 * e] = (Hm[0, 0] * x + Hm[0, 1] * y + Hm[0, 2]) / z
+                segs[j, 2 * e + 1] = (Hm[1, 0] * x + Hm[1, 1] * y + Hm[1, 2]) / z
+            else:
+                segs[j, 2 * e] = np.nan
+                segs[j, 2 * e + 1] = np.nan
+        segs[j, 4] = link_grey
+        segs[j, 5] = link_half_width_px
+    for j in range(m):
+        for c in range(6):
+            segs[n + j, c] = extra[j, c]
+    render_grey(img, background, segs, disc[:nd], marker_grey)
+    if nd:
+        su, sv = 0.0, 0.0
+        for i in range(nd):
+            su += disc[i, 0]
+            sv += disc[i, 1]
+        uv_out[0] = su / nd
+        uv_out[1] = sv / nd
+    else:
+        uv_out[0] = np.nan
+        uv_out[1] = np.nan
+
+
+# ----------------------------------------------------------------------------- tracker
+@njit(cache=True, nogil=True)
+def _root(parent, a):  # pragma: no cover - compiled
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
+
+
+@njit(cache=True, nogil=True)
+def _join(parent, a, b):  # pragma: no cover - compiled
+    a = _root(parent, a)
+    b = _root(parent, b)
+    if a < b:
+        parent[b] = a
+        return a
+    parent[a] = b
+    return b
+
+
+@njit(cache=True, nogil=True)
+def track_region(region, geom, crit, out, cand_areas):  # pragma: no cover - compiled
+    """Threshold, 8-connected components, validity checks and grey-weighted centroid of ``region``.
+
+    ``region`` (h, w) uint8: the searched window (already grey, inverted for a
+    dark marker, median-filtered if asked).  ``geom`` int64:
+    ``[x0, y0, x1, y1, W, H, roi, reject_border, pad_px, speck_area_px, T, grey]``
+    (window in the frame, frame size, flags, threshold ``T``: marker is
+    ``I > T``).  ``crit`` float64: ``[min_area_px, max_area_px, weight_floor,
+    bg]`` (``weight_floor < 0``: automatic, from ``bg``; ``bg < 0``: estimate
+    it as the mean of the below-threshold pixels).
+
+    Returns the status (an index into :data:`TRACK_STATUS`) and fills ``out``:
+    ``[u, v, area, n_specks, n_candidates, bg]`` (frame pixels, NaN when
+    invalid); ``cand_areas`` receives the candidates' areas for a "several
+    candidates" message (as many as fit).
+    """
+    x0, y0, x1, y1, W, H = geom[0], geom[1], geom[2], geom[3], geom[4], geom[5]
+    roi, reject_border, pad, speck, T, grey = geom[6], geom[7], geom[8], geom[9], geom[10], geom[11]
+    h, w = region.shape
+    out[0] = np.nan
+    out[1] = np.nan
+    out[2] = 0.0
+    out[3] = 0.0
+    out[4] = 0.0
+    out[5] = crit[3]
+    lab = np.zeros((h, w), np.int32)
+    parent = np.empty(h * w // 2 + 2, np.int32)
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            if region[y, x] <= T:
+                continue
+            m = 0
+            if y > 0:
+                for xx in range(max(x - 1, 0), min(x + 2, w)):
+                    l = lab[y - 1, xx]
+                    if l:
+                        m = l if m == 0 else _join(parent, m, l)
+            if x > 0:
+                l = lab[y, x - 1]
+                if l:
+                    m = l if m == 0 else _join(parent, m, l)
+            if m == 0:
+                n += 1
+                parent[n] = n
+                m = n
+            lab[y, x] = m
+    # compact the roots; per component: area, bounding box, coordinate sums
+    final = np.zeros(n + 1, np.int32)
+    nc = 0
+    for i in range(1, n + 1):
+        r = _root(parent, i)
+        if r == i:
+            nc += 1
+            final[i] = nc
+    for i in range(1, n + 1):
+        final[i] = final[_root(parent, i)]
+    area = np.zeros(nc + 1, np.int64)
+    bx0 = np.full(nc + 1, w, np.int64)
+    by0 = np.full(nc + 1, h, np.int64)
+    bx1 = np.full(nc + 1, -1, np.int64)
+    by1 = np.full(nc + 1, -1, np.int64)
+    sx = np.zeros(nc + 1, np.float64)
+    sy = np.zeros(nc + 1, np.float64)
+    bg_sum = 0.0
+    bg_n = 0
+    for y in range(h):
+        for x in range(w):
+            l = lab[y, x]
+            if l == 0:
+                bg_sum += region[y, x]
+                bg_n += 1
+                continue
+            l = final[l]
+            lab[y, x] = l
+            area[l] += 1
+            sx[l] += x
+            sy[l] += y
+            if x < bx0[l]:
+                bx0[l] = x
+            if x > bx1[l]:
+                bx1[l] = x
+            if y < by0[l]:
+                by0[l] = y
+            if y > by1[l]:
+                by1[l] = y
+    chosen = 0
+    n_cand = 0
+    for i in range(1, nc + 1):
+        if area[i] > speck:
+            if n_cand < cand_areas.shape[0]:
+                cand_areas[n_cand] = area[i]
+            n_cand += 1
+            chosen = i
+    out[3] = nc - n_cand
+    out[4] = n_cand
+    if n_cand == 0:
+        return NO_BLOB
+    if n_cand > 1:
+        return SEVERAL
+    i = chosen
+    a = area[i]
+    out[2] = a
+    if a < crit[0]:
+        return TOO_SMALL
+    if a > crit[1]:
+        return TOO_LARGE
+    bx, by, bw, bh = bx0[i], by0[i], bx1[i] - bx0[i] + 1, by1[i] - by0[i] + 1
+    if roi and ((bx == 0 and x0 > 0) or (by == 0 and y0 > 0) or (bx + bw == w and x1 < W)
+                or (by + bh == h and y1 < H)):
+        return ROI_BORDER
+    if reject_border and (bx + x0 == 0 or by + y0 == 0 or bx + bw + x0 == W or by + bh + y0 == H):
+        return IMAGE_BORDER
+    if not grey:
+        out[0] = sx[i] / a + x0
+        out[1] = sy[i] / a + y0
+        return VALID
+    floor = crit[2]
+    if floor < 0.0:
+        bg = crit[3]
+        if bg < 0.0:
+            bg = bg_sum / bg_n if bg_n else 0.0
+            out[5] = bg
+        floor = 0.5 * (bg + T)
+    f = int(min(max(np.rint(floor), 0.0), 255.0))
+    px0, py0 = max(bx - pad, 0), max(by - pad, 0)
+    px1, py1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+    m00 = 0.0
+    m10 = 0.0
+    m01 = 0.0
+    for y in range(py0, py1):
+        for x in range(px0, px1):
+            l = lab[y, x]
+            if l != 0 and l != i:
+                continue
+            wt = int(region[y, x]) - f
+            if wt > 0:
+                m00 += wt
+                m10 += (x - px0) * wt
+                m01 += (y - py0) * wt
+    if m00 <= 0.0:
+        return NO_PIXELS
+    out[0] = (m10 / m00 + px0) + x0
+    out[1] = (m01 / m00 + py0) + y0
+    return VALID

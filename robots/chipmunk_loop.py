@@ -1,0 +1,82 @@
+"""The substep loop compiled (numba), calling pymunk's Chipmunk functions directly.
+
+A plant's held torque must be re-applied before every substep (Chipmunk clears
+``body.torque`` in each ``cpSpaceStep``), so a simulated millisecond is ten
+``cpSpaceStep`` calls and twenty or thirty ``cpBodySetTorque`` calls.  From
+Python each call costs ≈ 0.2 µs besides its work; :func:`substeps` makes them
+from compiled code instead.
+
+The C functions are reached through their addresses in pymunk's cffi module,
+passed to the kernel as integers and called through a typed function pointer
+(:func:`_call_void_ptr_f64`), so that the compiled loop holds no
+process-specific constant and is cached on disk like any other kernel.
+Everything here is optional: :data:`AVAILABLE` is False when numba or the
+expected pymunk internals are missing, and the plants then loop in Python.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    from llvmlite import ir
+    from numba import njit, types
+    from numba.extending import intrinsic
+    from pymunk._chipmunk_cffi import ffi as _ffi, lib as _lib
+
+    def _address(name: str) -> int:
+        return int(_ffi.cast("uintptr_t", _ffi.addressof(_lib, name)))
+
+    #: addresses of void cpSpaceStep(cpSpace*, cpFloat), void cpBodySetTorque(cpBody*, cpFloat),
+    #: cpFloat cpBodyGetAngularVelocity(const cpBody*)
+    ADDRESSES = np.array([_address("cpSpaceStep"), _address("cpBodySetTorque"),
+                          _address("cpBodyGetAngularVelocity")], dtype=np.uint64)
+    AVAILABLE = _ffi.sizeof("cpFloat") == 8 and _ffi.sizeof("void *") == 8
+except (ImportError, AttributeError, TypeError):  # pragma: no cover - other builds
+    AVAILABLE = False
+    ADDRESSES = np.zeros(3, dtype=np.uint64)
+
+__all__ = ["AVAILABLE", "ADDRESSES", "pointer", "substeps"]
+
+
+def pointer(cdata) -> int:
+    """The address of a cffi pointer (a ``cpSpace*`` or ``cpBody*``) as an integer."""
+    return int(_ffi.cast("uintptr_t", cdata))
+
+
+if AVAILABLE:
+    @intrinsic
+    def _call_void_ptr_f64(typingctx, fn, ptr, x):
+        """``((void (*)(void *, double)) fn)(ptr, x)``."""
+        def codegen(context, builder, signature, args):
+            fnty = ir.FunctionType(ir.VoidType(), [ir.IntType(8).as_pointer(), ir.DoubleType()])
+            f = builder.inttoptr(args[0], fnty.as_pointer())
+            builder.call(f, [builder.inttoptr(args[1], ir.IntType(8).as_pointer()), args[2]])
+            return context.get_dummy_value()
+        return types.void(types.uint64, types.uint64, types.float64), codegen
+
+    @intrinsic
+    def _call_f64_ptr(typingctx, fn, ptr):
+        """``((double (*)(void *)) fn)(ptr)``."""
+        def codegen(context, builder, signature, args):
+            fnty = ir.FunctionType(ir.DoubleType(), [ir.IntType(8).as_pointer()])
+            f = builder.inttoptr(args[0], fnty.as_pointer())
+            return builder.call(f, [builder.inttoptr(args[1], ir.IntType(8).as_pointer())])
+        return types.float64(types.uint64, types.uint64), codegen
+
+    @njit(cache=True)
+    def substeps(fns, space, bodies, taus, dt, n):  # pragma: no cover - compiled
+        """``n`` substeps of ``dt`` [s] with the torque ``taus[i]`` [N·m] set on ``bodies[i]`` before each.
+
+        ``fns`` is :data:`ADDRESSES`; ``space`` and ``bodies`` (uint64) are
+        :func:`pointer` values.  Returns the angular velocity of ``bodies[0]``
+        [rad/s] after the last substep (the plant's finiteness check).
+        """
+        step, set_torque, get_w = fns[0], fns[1], fns[2]
+        for _ in range(n):
+            for i in range(bodies.shape[0]):
+                _call_void_ptr_f64(set_torque, bodies[i], taus[i])
+            _call_void_ptr_f64(step, space, dt)
+        return _call_f64_ptr(get_w, bodies[0])
+else:  # pragma: no cover
+    substeps = None

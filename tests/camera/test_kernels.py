@@ -1,0 +1,194 @@
+"""The compiled kernels against plain numpy/OpenCV oracles of the same arithmetic.
+
+``track_region`` must give the verdicts of the OpenCV pipeline it replaced
+(threshold, ``cv2.connectedComponentsWithStats``, ``cv2.moments`` on the
+floored grey weights): same status, area and candidate counts, and the same
+centroid to 1e-9 px (both sum integer weights exactly; only the order of
+floating-point additions may differ).  ``render_grey`` must match the
+brute-force formula evaluated on every pixel (no pixel missed by its band
+walk): at most one grey level apart (rounding of ties), and exactly equal on
+all but a few pixels.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from camera.kernels import SEVERAL, TRACK_STATUS, VALID, render_grey, track_region
+
+
+# ----------------------------------------------------------------------------- tracker oracle
+def _oracle(region, x0, y0, x1, y1, W, H, roi, T, *, speck=2, min_area=4.0, max_area=5000.0, pad=2,
+            reject_border=True, grey=True, floor=None):
+    """The OpenCV pipeline: (status name, u, v, area, n_specks, n_candidates, bg)."""
+    _, binary = cv2.threshold(region, T, 255, cv2.THRESH_BINARY)
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8, ltype=cv2.CV_16U)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    cand = np.flatnonzero(areas > speck)
+    n_specks, n_cand = (n - 1) - cand.size, cand.size
+    bg = cv2.mean(region, mask=cv2.bitwise_not(binary))[0]
+    nan = math.nan
+    if n_cand == 0:
+        return ("no blob", nan, nan, 0, n_specks, n_cand)
+    if n_cand > 1:
+        return ("several candidates", nan, nan, 0, n_specks, n_cand)
+    i = int(cand[0]) + 1
+    bx, by, bw, bh, area = stats[i].tolist()
+    res = (nan, nan, area, n_specks, n_cand)
+    rh, rw = region.shape
+    if area < min_area:
+        return ("blob too small", *res)
+    if area > max_area:
+        return ("blob too large", *res)
+    if roi and ((bx == 0 and x0 > 0) or (by == 0 and y0 > 0) or (bx + bw == rw and x1 < W)
+                or (by + bh == rh and y1 < H)):
+        return ("blob touches the ROI border", *res)
+    if reject_border and (bx + x0 == 0 or by + y0 == 0 or bx + bw + x0 == W or by + bh + y0 == H):
+        return ("blob touches the image border", *res)
+    if not grey:
+        return ("valid", cents[i, 0] + x0, cents[i, 1] + y0, area, n_specks, n_cand)
+    f = floor if floor is not None else 0.5 * (bg + T)
+    lut = np.clip(np.arange(256) - min(max(int(round(f)), 0), 255), 0, 255).astype(np.uint8)
+    px0, py0 = max(bx - pad, 0), max(by - pad, 0)
+    px1, py1 = min(bx + bw + pad, rw), min(by + bh + pad, rh)
+    w = cv2.LUT(region[py0:py1, px0:px1], lut)
+    lab = labels[py0:py1, px0:px1]
+    w[(lab != 0) & (lab != i)] = 0
+    m = cv2.moments(w)
+    if m["m00"] <= 0.0:
+        return ("no marker pixels", *res)
+    return ("valid", m["m10"] / m["m00"] + px0 + x0, m["m01"] / m["m00"] + py0 + y0, area, n_specks, n_cand)
+
+
+def _scene(rng, size=48):
+    """A noisy frame with 0–3 discs of random size and a sprinkle of specks."""
+    img = rng.normal(20.0, rng.uniform(0.0, 8.0), (size, size))
+    yy, xx = np.mgrid[:size, :size]
+    for _ in range(rng.integers(0, 4)):
+        u, v, r = rng.uniform(-2, size + 2), rng.uniform(-2, size + 2), rng.uniform(0.5, 7.0)
+        img += 220.0 * np.clip(r + 0.5 - np.hypot(xx - u, yy - v), 0.0, 1.0)
+    flat = img.reshape(-1)
+    flat[rng.integers(0, flat.size, rng.integers(0, 6))] = 255.0
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def _kernel(region, x0, y0, x1, y1, W, H, roi, T, *, speck=2, min_area=4.0, max_area=5000.0, pad=2,
+            reject_border=True, grey=True, floor=None):
+    geom = np.array([x0, y0, x1, y1, W, H, roi, reject_border, pad, speck, T, grey], np.int64)
+    crit = np.array([min_area, max_area, -1.0 if floor is None else floor, -1.0])
+    out, cand = np.empty(6), np.empty(8, np.int64)
+    status = track_region(region, geom, crit, out, cand)
+    name = TRACK_STATUS[status]
+    return (name, out[0], out[1], int(out[2]) if status > SEVERAL or status == VALID else 0, int(out[3]),
+            int(out[4]))
+
+
+@pytest.mark.parametrize("grey", [True, False])
+def test_track_region_matches_the_opencv_pipeline(grey):
+    rng = np.random.default_rng(11)
+    seen = set()
+    for _ in range(600):
+        frame = _scene(rng)
+        H, W = frame.shape
+        roi = bool(rng.integers(0, 2))
+        if roi:
+            x0, y0 = (int(c) for c in rng.integers(0, 20, 2))
+            x1, y1 = x0 + int(rng.integers(8, 29)), y0 + int(rng.integers(8, 29))
+        else:
+            x0, y0, x1, y1 = 0, 0, W, H
+        region = frame[y0:y1, x0:x1]
+        kw = dict(grey=grey, floor=None if rng.random() < 0.7 else float(rng.integers(20, 120)),
+                  speck=int(rng.integers(0, 4)), T=int(rng.integers(60, 200)))
+        want = _oracle(region, x0, y0, x1, y1, W, H, roi, **kw)
+        got = _kernel(region, x0, y0, x1, y1, W, H, roi, **kw)
+        assert got[0] == want[0] and got[3:] == want[3:], (got, want)
+        if got[0] == "valid":
+            assert abs(got[1] - want[1]) <= 1e-9 and abs(got[2] - want[2]) <= 1e-9, (got, want)
+        seen.add(got[0])
+    # the random scenes reach every verdict that does not need special settings
+    assert {"valid", "no blob", "several candidates", "blob too small", "blob touches the ROI border",
+            "blob touches the image border"} <= seen
+
+
+def test_track_region_reports_the_background_it_estimated():
+    frame = np.full((20, 20), 30, np.uint8)
+    frame[8:12, 8:12] = 200
+    geom = np.array([0, 0, 20, 20, 20, 20, 0, 1, 2, 2, 128, 1], np.int64)
+    out = np.empty(6)
+    assert track_region(frame, geom, np.array([4.0, 5000.0, -1.0, -1.0]), out, np.empty(4, np.int64)) == VALID
+    assert out[5] == 30.0 and out[2] == 16 and out[0] == out[1] == 9.5
+    # a given background is used and passed through
+    assert track_region(frame, geom, np.array([4.0, 5000.0, -1.0, 50.0]), out, np.empty(4, np.int64)) == VALID
+    assert out[5] == 50.0
+
+
+# ----------------------------------------------------------------------------- renderer oracle
+def _brute_force(H, W, background, segments, samples, marker):
+    img = np.full((H, W), float(background))
+    yy, xx = np.mgrid[:H, :W].astype(float)
+    for ax, ay, bx, by, grey, w in segments:
+        if not all(math.isfinite(c) for c in (ax, ay, bx, by)):
+            continue
+        dx, dy = bx - ax, by - ay
+        L2 = dx * dx + dy * dy
+        s = np.zeros_like(xx) if L2 == 0 else np.clip(((xx - ax) * dx + (yy - ay) * dy) * (1.0 / L2), 0, 1)
+        c = np.clip(w + 0.5 - np.hypot(xx - ax - s * dx, yy - ay - s * dy), 0.0, 1.0)
+        img = np.where(c > 0, np.floor(img + (grey - img) * c + 0.5), img)
+    if len(samples):
+        cov = np.mean([np.clip(r + 0.5 - np.hypot(xx - u, yy - v), 0, 1) for u, v, r in samples], axis=0)
+        img = np.where(cov > 0, np.floor(img + (marker - img) * cov + 0.5), img)
+    return img.astype(np.uint8)
+
+
+def test_render_grey_matches_the_formula_on_every_pixel():
+    rng = np.random.default_rng(3)
+    H, W = 40, 56
+    img = np.empty((H, W), np.uint8)
+    differing = 0
+    for _ in range(200):
+        segs = [(*rng.uniform(-10, 66, 4), rng.uniform(0, 255), rng.choice([0.5, 1.0, 2.5]))
+                for _ in range(rng.integers(0, 4))]
+        if rng.random() < 0.2:                       # degenerate: a point, an axis-aligned line
+            x, y = rng.uniform(0, 40, 2)
+            segs.append((x, y, x, y, 90.0, 1.0))
+            segs.append((x, y, x, y + 7.0, 90.0, 0.5))
+        if rng.random() < 0.1:
+            segs.append((math.nan, 1.0, 2.0, 3.0, 90.0, 1.0))
+        u, v = rng.uniform(-5, 60, 2)
+        samples = [(u + 0.3 * i, v - 0.2 * i, rng.uniform(0.3, 6.0)) for i in range(rng.integers(0, 4))]
+        bg, marker = int(rng.integers(0, 256)), float(rng.integers(0, 256))
+        render_grey(img, bg, np.array(segs, float).reshape(-1, 6), np.array(samples, float).reshape(-1, 3),
+                    marker)
+        want = _brute_force(H, W, bg, segs, samples, marker)
+        diff = np.abs(img.astype(int) - want)
+        assert diff.max() <= 1
+        differing += int(np.count_nonzero(diff))
+    assert differing <= 20          # ties of the rounding only
+
+
+def test_render_plane_draws_what_render_grey_draws_of_the_projected_points():
+    # the renderer's plane path projects inside the kernel (homography); its pixel path
+    # (render_px, fed with PinholeCamera.project) must give the same frame and the same truth
+    from camera import PinholeCamera, Renderer, RenderStyle
+    cam = PinholeCamera.looking_down((0.01, -0.02), height_m=0.5, scale_px_per_m=1800.0, rotation_rad=0.3)
+    style = RenderStyle(marker_radius_m=0.0025)
+    ren = Renderer(cam, style)
+    rng = np.random.default_rng(8)
+    differing = 0
+    for _ in range(100):
+        P = rng.uniform(-0.02, 0.02, 2) + np.linspace(0.0, 1e-3, 3)[:, None] * rng.uniform(-1, 1, 2)
+        L = rng.uniform(-0.05, 0.05, (6, 2, 2))
+        target = rng.uniform(20, 100, 2)
+        a = ren.render(P, links_W=L, target_px=target).copy()
+        uv_a = ren.last_marker_uv_px.copy()
+        b = ren.render_px(cam.project(P), style.marker_radius_m * cam.scale_px_per_m(P),
+                          links_px=cam.project(L.reshape(-1, 2)).reshape(-1, 4), target_px=target)
+        assert np.abs(a.astype(int) - b).max() <= 1
+        differing += int(np.count_nonzero(a != b))
+        np.testing.assert_allclose(uv_a, ren.last_marker_uv_px, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(uv_a, cam.project(P).mean(axis=0), rtol=0, atol=1e-9)
+    assert differing <= 20          # projections may differ in the last bit: ties of the rounding only
