@@ -46,30 +46,38 @@ def render_grey(img, background, segments, samples, marker_grey):  # pragma: no 
         if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(bx) and math.isfinite(by)):
             continue
         grey, rho = segments[j, 4], segments[j, 5] + 0.5      # coverage is zero beyond rho
+        rho2 = rho * rho
         dx, dy = bx - ax, by - ay
         L2 = dx * dx + dy * dy
         inv_L2 = 0.0 if L2 == 0.0 else 1.0 / L2
+        inv_L = math.sqrt(inv_L2)
         steep = abs(dy) > abs(dx)
         # walk the major axis; on it only a band around the line can be covered:
-        # |minor - line(major)| <= rho / cos(angle to the major axis)
+        # |minor - line(major)| < rho / cos(angle to the major axis) (also near the caps, whose
+        # points are at least as far from the end point as from the line)
         if steep:
             m0, m1, M, N = min(ay, by), max(ay, by), H, W
             slope = dx / dy
-            band = rho * math.sqrt(L2) / abs(dy) + 1.0
+            band = rho * math.sqrt(L2) / abs(dy) + 1e-6
         else:
             m0, m1, M, N = min(ax, bx), max(ax, bx), W, H
             slope = 0.0 if dx == 0.0 else dy / dx
-            band = rho + 1.0 if dx == 0.0 else rho * math.sqrt(L2) / abs(dx) + 1.0
+            band = rho + 1e-6 if dx == 0.0 else rho * math.sqrt(L2) / abs(dx) + 1e-6
         for a in range(max(int(math.floor(m0 - rho)), 0), min(int(math.ceil(m1 + rho)) + 1, M)):
             c0 = (ax + slope * (a - ay)) if steep else (ay + slope * (a - ax))
             for b in range(max(int(math.floor(c0 - band)), 0), min(int(math.ceil(c0 + band)) + 1, N)):
                 x, y = (b, a) if steep else (a, b)
                 px, py = x - ax, y - ay
                 s = (px * dx + py * dy) * inv_L2
-                s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
-                ex, ey = px - s * dx, py - s * dy
-                c = rho - math.sqrt(ex * ex + ey * ey)
-                if c > 0.0:
+                if 0.0 <= s <= 1.0 and L2 > 0.0:      # beside the segment: the distance to the line
+                    d = abs(px * dy - py * dx) * inv_L
+                else:                                 # beyond an end: the distance to it
+                    s = 0.0 if s < 0.0 else 1.0
+                    ex, ey = px - s * dx, py - s * dy
+                    d2 = ex * ex + ey * ey
+                    d = math.sqrt(d2) if d2 < rho2 else rho
+                if d < rho:
+                    c = rho - d
                     c = 1.0 if c > 1.0 else c
                     I = float(img[y, x])
                     img[y, x] = int(I + (grey - I) * c + 0.5)

@@ -100,6 +100,8 @@ class PinholeCamera:
     _R_CW: np.ndarray = field(init=False, repr=False, compare=False)
     _t: np.ndarray = field(init=False, repr=False, compare=False)
     _distorted: bool = field(init=False, repr=False, compare=False)
+    _R_rows: tuple = field(init=False, repr=False, compare=False)     # R_CW and t_C as floats
+    _t_list: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_positive("fx", self.fx)
@@ -123,6 +125,8 @@ class PinholeCamera:
         t = np.asarray(self.tvec, dtype=float)
         t.setflags(write=False)
         object.__setattr__(self, "_t", t)
+        object.__setattr__(self, "_R_rows", tuple(tuple(r) for r in R.tolist()))
+        object.__setattr__(self, "_t_list", tuple(t.tolist()))
         object.__setattr__(self, "_distorted", any(getattr(self, n) != 0.0 for n in ("k1", "k2", "p1", "p2", "k3")))
 
     # ------------------------------------------------------------------ constructors
@@ -288,6 +292,13 @@ class PinholeCamera:
             uv[:, 1] = self.fy * yd + self.cy
         uv[~(z > 0.0)] = np.nan
         return uv[0] if single else uv
+
+    def project_xy(self, x: float, y: float) -> tuple[float, float]:
+        """:meth:`project` of one plane point ``(x, y, 0)`` [m] on plain floats → ``(u, v)`` [px]
+        (NaN behind the camera); the same arithmetic without numpy's per-call cost."""
+        (r00, r01, _), (r10, r11, _), (r20, r21, _) = self._R_rows
+        t0, t1, t2 = self._t_list
+        return self._project_one([r00 * x + r01 * y + t0, r10 * x + r11 * y + t1, r20 * x + r21 * y + t2])
 
     def _project_one(self, p: list) -> tuple[float, float]:
         """The element-wise tail of :meth:`project` for one camera-frame point, on plain floats

@@ -89,18 +89,18 @@ def _all_finite(P: np.ndarray) -> bool:
     return True
 
 
-def _mean_rows(P: np.ndarray) -> np.ndarray:
-    """``P.mean(axis=0)`` of a few (k, 2) rows on plain floats (numpy sums axis 0 in row order:
+def _mean_rows(P: np.ndarray) -> tuple[float, float]:
+    """``P.mean(axis=0)`` of (k, 2) rows as two floats, for a few rows on plain floats (numpy sums axis 0 in row order:
     the same result)."""
     if P.shape[0] > 16:
-        return P.mean(axis=0)
+        return tuple(P.mean(axis=0).tolist())
     rows = P.tolist()
     sx, sy = rows[0]
     for x, y in rows[1:]:
         sx += x
         sy += y
     k = len(rows)
-    return np.array([sx / k, sy / k])
+    return sx / k, sy / k
 
 
 class CameraSensor:
@@ -167,7 +167,8 @@ class CameraSensor:
     def true_uv_px(self, p_WE_samples: np.ndarray) -> np.ndarray:
         """Exact image [px] of the mean sampled position (NaN behind the camera)."""
         P = np.asarray(p_WE_samples, dtype=float).reshape(-1, 2)
-        return self.camera.project(_mean_rows(P))
+        x, y = _mean_rows(P)
+        return np.array(self.camera.project_xy(x, y))
 
     def capture(self, t_s: float, p_WE_samples: np.ndarray) -> Measurement:
         """One frame: ``p_WE_samples`` (k, 2) [m] are the positions over the exposure."""

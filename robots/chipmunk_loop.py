@@ -16,6 +16,8 @@ expected pymunk internals are missing, and the plants then loop in Python.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 try:
@@ -28,15 +30,17 @@ try:
         return int(_ffi.cast("uintptr_t", _ffi.addressof(_lib, name)))
 
     #: addresses of void cpSpaceStep(cpSpace*, cpFloat), void cpBodySetTorque(cpBody*, cpFloat),
-    #: cpFloat cpBodyGetAngularVelocity(const cpBody*)
+    #: cpFloat cpBodyGetAngularVelocity(const cpBody*), cpVect cpBodyGetPosition(const cpBody*),
+    #: cpVect cpBodyGetRotation(const cpBody*)
     ADDRESSES = np.array([_address("cpSpaceStep"), _address("cpBodySetTorque"),
-                          _address("cpBodyGetAngularVelocity")], dtype=np.uint64)
+                          _address("cpBodyGetAngularVelocity"), _address("cpBodyGetPosition"),
+                          _address("cpBodyGetRotation")], dtype=np.uint64)
     AVAILABLE = _ffi.sizeof("cpFloat") == 8 and _ffi.sizeof("void *") == 8
 except (ImportError, AttributeError, TypeError):  # pragma: no cover - other builds
     AVAILABLE = False
-    ADDRESSES = np.zeros(3, dtype=np.uint64)
+    ADDRESSES = np.zeros(5, dtype=np.uint64)
 
-__all__ = ["AVAILABLE", "ADDRESSES", "pointer", "substeps"]
+__all__ = ["AVAILABLE", "ADDRESSES", "pointer", "poses_work", "segments", "substeps"]
 
 
 def pointer(cdata) -> int:
@@ -64,6 +68,37 @@ if AVAILABLE:
             return builder.call(f, [builder.inttoptr(args[1], ir.IntType(8).as_pointer())])
         return types.float64(types.uint64, types.uint64), codegen
 
+    @intrinsic
+    def _call_vect_ptr(typingctx, fn, ptr):
+        """``((cpVect (*)(void *)) fn)(ptr)`` as a tuple ``(x, y)``.
+
+        A struct of two doubles returned by value is ``{double, double}`` in
+        LLVM's C calling convention on the 64-bit Unix ABIs (x86-64 and AArch64:
+        two floating-point registers); :func:`poses_work` checks it at run time.
+        """
+        vect = types.UniTuple(types.float64, 2)
+
+        def codegen(context, builder, signature, args):
+            d = ir.DoubleType()
+            fnty = ir.FunctionType(ir.LiteralStructType([d, d]), [ir.IntType(8).as_pointer()])
+            f = builder.inttoptr(args[0], fnty.as_pointer())
+            v = builder.call(f, [builder.inttoptr(args[1], ir.IntType(8).as_pointer())])
+            return context.make_tuple(builder, vect, [builder.extract_value(v, 0), builder.extract_value(v, 1)])
+        return vect(types.uint64, types.uint64), codegen
+
+    @njit(cache=True)
+    def segments(fns, bodies, l0, l1, out):  # pragma: no cover - compiled
+        """World end points ``out[i] = [p_i + R_i (l0_i, 0), p_i + R_i (l1_i, 0)]`` (n, 2, 2) [m]
+        of segments on the local x axes of ``bodies`` (uint64 :func:`pointer` values)."""
+        get_p, get_r = fns[3], fns[4]
+        for i in range(bodies.shape[0]):
+            px, py = _call_vect_ptr(get_p, bodies[i])
+            c, s = _call_vect_ptr(get_r, bodies[i])
+            out[i, 0, 0] = px + c * l0[i]
+            out[i, 0, 1] = py + s * l0[i]
+            out[i, 1, 0] = px + c * l1[i]
+            out[i, 1, 1] = py + s * l1[i]
+
     @njit(cache=True)
     def substeps(fns, space, bodies, taus, dt, n):  # pragma: no cover - compiled
         """``n`` substeps of ``dt`` [s] with the torque ``taus[i]`` [N·m] set on ``bodies[i]`` before each.
@@ -79,4 +114,25 @@ if AVAILABLE:
             _call_void_ptr_f64(step, space, dt)
         return _call_f64_ptr(get_w, bodies[0])
 else:  # pragma: no cover
-    substeps = None
+    substeps = segments = None
+
+_POSES_OK: bool | None = None
+
+
+def poses_work() -> bool:
+    """Whether :func:`segments` reads body poses right on this machine (checked once, against
+    pymunk's own accessors, on a body with a known pose)."""
+    global _POSES_OK
+    if _POSES_OK is None:
+        _POSES_OK = False
+        if AVAILABLE and sys.platform != "win32":   # Windows returns 16-byte structs through memory
+            import pymunk
+            body = pymunk.Body(1.0, 1.0)
+            body.position, body.angle = (0.25, -1.5), 0.7
+            out = np.zeros((1, 2, 2))
+            segments(ADDRESSES, np.array([pointer(body._body)], dtype=np.uint64), np.array([-0.5]),
+                     np.array([2.0]), out)
+            c, s = body.rotation_vector
+            want = [[0.25 - 0.5 * c, -1.5 - 0.5 * s], [0.25 + 2.0 * c, -1.5 + 2.0 * s]]
+            _POSES_OK = bool(np.allclose(out[0], want, rtol=0, atol=1e-15))
+    return _POSES_OK

@@ -215,16 +215,31 @@ class PymunkPlant:
         self._space.add(j)
         self._pivots.append((a, anchor_a, b, anchor_b))
 
-    def _finish_build(self, active: list, ee: tuple) -> None:
-        """Record the actuated bodies and the end-effector ``(body, lx, ly)`` of a new build."""
+    def _finish_build(self, active: list, ee: tuple, links: list) -> None:
+        """Record the actuated bodies, the end-effector ``(body, lx, ly)`` and the link segments
+        ``[(body, l0, l1), ...]`` (see :func:`segment_points`) of a new build."""
         self._active = list(active)
         self._ee = ee
+        self._links_spec = list(links)
         self._cspace = self._space._space if _FAST else None
         self._cbodies = tuple(b._body for b in self._active) if _FAST else ()
         self._compiled = _FAST and _COMPILED
         if self._compiled:   # addresses for the compiled loop (valid while the space and bodies live)
             self._pspace = chipmunk_loop.pointer(self._cspace)
             self._pbodies = np.array([chipmunk_loop.pointer(b) for b in self._cbodies], dtype=np.uint64)
+        self._compiled_links = self._compiled and chipmunk_loop.poses_work()
+        if self._compiled_links:
+            self._plinks = np.array([chipmunk_loop.pointer(b._body) for b, _, _ in links], dtype=np.uint64)
+            self._l0 = np.array([l0 for _, l0, _ in links], dtype=float)
+            self._l1 = np.array([l1 for _, _, l1 in links], dtype=float)
+
+    def link_segments(self) -> np.ndarray:
+        """Current end points of the links [m], shape (n, 2, 2) (the order: see the subclass)."""
+        if self._compiled_links:
+            out = np.empty((self._l0.shape[0], 2, 2))
+            chipmunk_loop.segments(chipmunk_loop.ADDRESSES, self._plinks, self._l0, self._l1, out)
+            return out
+        return segment_points(self._links_spec)
 
     # ------------------------------------------------------------------ options
     def set_disturbance(self, f_W) -> None:

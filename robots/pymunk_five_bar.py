@@ -15,7 +15,7 @@ import numpy as np
 
 from robots import five_bar_dynamics as fd
 from robots.planar_geometry import floats
-from robots.pymunk_common import PlantOptions, PymunkPlant, link_body, place_link, segment_points
+from robots.pymunk_common import PlantOptions, PymunkPlant, link_body, place_link
 
 __all__ = ["FiveBarPlant"]
 
@@ -86,7 +86,7 @@ class FiveBarPlant(PymunkPlant):
         self._pivot(b5, (L5 - r5, 0.0), b4, (-r4, 0.0))
         self._pivot(b3, (L3 - r3, 0.0), b4, (L4 - r4, 0.0))
         self._links = [(b2, r2, L2), (b3, r3, L3), (b4, r4, L4), (b5, r5, L5)]
-        self._finish_build([b2, b5], (b3, L3 - r3, 0.0))
+        self._finish_build([b2, b5], (b3, L3 - r3, 0.0), [(b, -r, L - r) for b, r, L in self._links])
 
     @property
     def passive_angles(self) -> np.ndarray:
@@ -95,4 +95,4 @@ class FiveBarPlant(PymunkPlant):
 
     def link_segments(self) -> np.ndarray:
         """Current link endpoints (proximal, distal) of links 2, 3, 4, 5 [m], shape (4, 2, 2)."""
-        return segment_points([(b, -r, L - r) for b, r, L in self._links])
+        return super().link_segments()

@@ -15,7 +15,7 @@ import numpy as np
 
 from robots import three_rrr_dynamics as td
 from robots.planar_geometry import floats
-from robots.pymunk_common import PlantOptions, PymunkPlant, _quantise, link_body, place_link, segment_points
+from robots.pymunk_common import PlantOptions, PymunkPlant, _quantise, link_body, place_link
 from vsbase.errors import ParameterError
 
 __all__ = ["ThreeRRRPlant"]
@@ -97,7 +97,7 @@ class ThreeRRRPlant(PymunkPlant):
             self._dist.append(bd)
         self._pivot(self._dist[0], (h, 0.0), self._dist[1], (h, 0.0))
         self._pivot(self._dist[0], (h, 0.0), self._dist[2], (h, 0.0))
-        self._finish_build(self._prox, (self._dist[0], h, 0.0))
+        self._finish_build(self._prox, (self._dist[0], h, 0.0), [(b, -h, h) for b in self._prox + self._dist])
 
     @property
     def q_passive(self) -> np.ndarray:
@@ -110,5 +110,4 @@ class ThreeRRRPlant(PymunkPlant):
 
     def link_segments(self) -> np.ndarray:
         """Current link endpoints of proximal 1–3 then distal 1–3 [m], shape (6, 2, 2)."""
-        h = 0.5 * self.params.L_m
-        return segment_points([(b, -h, h) for b in self._prox + self._dist])
+        return super().link_segments()

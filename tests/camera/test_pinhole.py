@@ -180,3 +180,13 @@ def test_looking_down_argument_errors():
         PinholeCamera.looking_down(height_m=0.0, scale_px_per_m=1000.0)
     with pytest.raises(ParameterError, match="points_W"):
         PinholeCamera.looking_down(height_m=0.5, scale_px_per_m=1000.0).project(np.zeros((3, 4)))
+
+
+def test_project_xy_is_project_of_a_plane_point():
+    rng = np.random.default_rng(4)
+    cams = [PinholeCamera.looking_down((0.01, -0.02), height_m=0.5, scale_px_per_m=1800.0, rotation_rad=0.4),
+            PinholeCamera.from_pose(cv2.Rodrigues(np.array([0.3, -0.2, 0.1]))[0] @ np.diag([1.0, -1.0, -1.0]),
+                                    (0.01, 0.02, 0.6), fx=900.0, fy=910.0, cx=64.0, cy=60.0, k1=-0.2, p2=0.01)]
+    for cam in cams:
+        for x, y in rng.uniform(-2.0, 2.0, (400, 2)).tolist():     # far enough to pass behind the tilted one
+            np.testing.assert_allclose(cam.project_xy(x, y), cam.project(np.array([x, y])), rtol=1e-12, atol=1e-9)
