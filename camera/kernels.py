@@ -185,31 +185,27 @@ def _join(parent, a, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def track_region(region, geom, crit, out, cand_areas):  # pragma: no cover - compiled
+def track_region(region, x0, y0, x1, y1, W, H, roi, T, bg, setup, crit, cand_areas):  # pragma: no cover
     """Threshold, 8-connected components, validity checks and grey-weighted centroid of ``region``.
 
-    ``region`` (h, w) uint8: the searched window (already grey, inverted for a
-    dark marker, median-filtered if asked).  ``geom`` int64:
-    ``[x0, y0, x1, y1, W, H, roi, reject_border, pad_px, speck_area_px, T, grey]``
-    (window in the frame, frame size, flags, threshold ``T``: marker is
-    ``I > T``).  ``crit`` float64: ``[min_area_px, max_area_px, weight_floor,
-    bg]`` (``weight_floor < 0``: automatic, from ``bg``; ``bg < 0``: estimate
-    it as the mean of the below-threshold pixels).
+    ``region`` (h, w) uint8: the searched window ``[x0, x1) × [y0, y1)`` of a
+    (W, H) frame (already grey, inverted for a dark marker, median-filtered if
+    asked); ``roi``: it is a search window (a blob touching its inner border is
+    refused); ``T``: the threshold (marker is ``I > T``); ``bg``: the
+    background estimate for the automatic weight floor (< 0: estimate it here
+    as the mean of the below-threshold pixels).  ``setup`` int64:
+    ``[reject_border, pad_px, speck_area_px, grey]``; ``crit`` float64:
+    ``[min_area_px, max_area_px, weight_floor]`` (``weight_floor < 0``:
+    automatic, ``(bg + T)/2``).
 
-    Returns the status (an index into :data:`TRACK_STATUS`) and fills ``out``:
-    ``[u, v, area, n_specks, n_candidates, bg]`` (frame pixels, NaN when
-    invalid); ``cand_areas`` receives the candidates' areas for a "several
-    candidates" message (as many as fit).
+    Returns ``(status, u, v, area, n_specks, n_candidates, bg)``: ``status`` an
+    index into :data:`TRACK_STATUS`, ``u, v`` the centroid in frame pixels (NaN
+    unless valid) and ``bg`` the background used; ``cand_areas`` receives the
+    candidates' areas for a "several candidates" message (as many as fit).
     """
-    x0, y0, x1, y1, W, H = geom[0], geom[1], geom[2], geom[3], geom[4], geom[5]
-    roi, reject_border, pad, speck, T, grey = geom[6], geom[7], geom[8], geom[9], geom[10], geom[11]
+    reject_border, pad, speck, grey = setup[0], setup[1], setup[2], setup[3]
     h, w = region.shape
-    out[0] = np.nan
-    out[1] = np.nan
-    out[2] = 0.0
-    out[3] = 0.0
-    out[4] = 0.0
-    out[5] = crit[3]
+    nan = np.nan
     lab = np.zeros((h, w), np.int32)
     parent = np.empty(h * w // 2 + 2, np.int32)
     n = 0
@@ -279,35 +275,29 @@ def track_region(region, geom, crit, out, cand_areas):  # pragma: no cover - com
                 cand_areas[n_cand] = area[i]
             n_cand += 1
             chosen = i
-    out[3] = nc - n_cand
-    out[4] = n_cand
+    n_specks = nc - n_cand
     if n_cand == 0:
-        return NO_BLOB
+        return NO_BLOB, nan, nan, 0, n_specks, n_cand, bg
     if n_cand > 1:
-        return SEVERAL
+        return SEVERAL, nan, nan, 0, n_specks, n_cand, bg
     i = chosen
     a = area[i]
-    out[2] = a
     if a < crit[0]:
-        return TOO_SMALL
+        return TOO_SMALL, nan, nan, a, n_specks, n_cand, bg
     if a > crit[1]:
-        return TOO_LARGE
+        return TOO_LARGE, nan, nan, a, n_specks, n_cand, bg
     bx, by, bw, bh = bx0[i], by0[i], bx1[i] - bx0[i] + 1, by1[i] - by0[i] + 1
     if roi and ((bx == 0 and x0 > 0) or (by == 0 and y0 > 0) or (bx + bw == w and x1 < W)
                 or (by + bh == h and y1 < H)):
-        return ROI_BORDER
+        return ROI_BORDER, nan, nan, a, n_specks, n_cand, bg
     if reject_border and (bx + x0 == 0 or by + y0 == 0 or bx + bw + x0 == W or by + bh + y0 == H):
-        return IMAGE_BORDER
+        return IMAGE_BORDER, nan, nan, a, n_specks, n_cand, bg
     if not grey:
-        out[0] = sx[i] / a + x0
-        out[1] = sy[i] / a + y0
-        return VALID
+        return VALID, sx[i] / a + x0, sy[i] / a + y0, a, n_specks, n_cand, bg
     floor = crit[2]
     if floor < 0.0:
-        bg = crit[3]
         if bg < 0.0:
             bg = bg_sum / bg_n if bg_n else 0.0
-            out[5] = bg
         floor = 0.5 * (bg + T)
     f = int(min(max(np.rint(floor), 0.0), 255.0))
     px0, py0 = max(bx - pad, 0), max(by - pad, 0)
@@ -326,7 +316,5 @@ def track_region(region, geom, crit, out, cand_areas):  # pragma: no cover - com
                 m10 += (x - px0) * wt
                 m01 += (y - py0) * wt
     if m00 <= 0.0:
-        return NO_PIXELS
-    out[0] = (m10 / m00 + px0) + x0
-    out[1] = (m01 / m00 + py0) + y0
-    return VALID
+        return NO_PIXELS, nan, nan, a, n_specks, n_cand, bg
+    return VALID, (m10 / m00 + px0) + x0, (m01 / m00 + py0) + y0, a, n_specks, n_cand, bg

@@ -40,6 +40,7 @@ Otsu threshold.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -177,13 +178,11 @@ class Tracker:
         self._bg: float | None = None
         self._bg_age = 0
         p = self.params
-        #: the kernel's arguments (see camera.kernels.track_region); the window is set per search
-        self._geom = np.array([0, 0, 0, 0, 0, 0, 0, p.reject_border, p.pad_px, p.speck_area_px, self._T,
-                               p.weighting == "grey"], dtype=np.int64)
-        self._crit = np.array([p.min_area_px, p.max_area_px,
-                               -1.0 if p.weight_floor is None else p.weight_floor, -1.0])
-        self._out = np.empty(6)
+        #: the kernel's fixed arguments (see camera.kernels.track_region)
+        self._setup = np.array([p.reject_border, p.pad_px, p.speck_area_px, p.weighting == "grey"], dtype=np.int64)
+        self._crit = np.array([p.min_area_px, p.max_area_px, -1.0 if p.weight_floor is None else p.weight_floor])
         self._cand = np.empty(64, dtype=np.int64)
+        self._found = (math.nan, math.nan)   # the last valid position found by _search
 
     def reset(self) -> None:
         """Forget the last position: the next frame is searched in full."""
@@ -210,12 +209,12 @@ class Tracker:
             x1 = min(uc + h + 1, W)
             y1 = min(vc + h + 1, H)
             if x1 > x0 and y1 > y0:
-                res = self._search(frame, x0, x1, y0, y1, W, H, "roi")
+                res = self._search(frame, x0, x1, y0, y1, W, H, True)
                 if res.valid:
-                    self._last = (res.uv_px[0], res.uv_px[1])
+                    self._last = self._found
                     return res
-        res = self._search(frame, 0, W, 0, H, W, H, "full")
-        self._last = (res.uv_px[0], res.uv_px[1]) if res.valid else None
+        res = self._search(frame, 0, W, 0, H, W, H, False)
+        self._last = self._found if res.valid else None
         return res
 
     @property
@@ -224,7 +223,7 @@ class Tracker:
         return None if self._last is None else np.array(self._last)
 
     # ------------------------------------------------------------------ internals
-    def _search(self, frame, x0, x1, y0, y1, W, H, search) -> TrackResult:
+    def _search(self, frame, x0, x1, y0, y1, W, H, roi: bool) -> TrackResult:
         p = self.params
         region = frame[y0:y1, x0:x1]
         if region.ndim == 3:
@@ -240,20 +239,19 @@ class Tracker:
             T = T if T >= p.otsu_min else p.otsu_min
         auto_floor = p.weight_floor is None
         # background estimate: refreshed on full-frame searches and every _BG_REFRESH frames
-        new_bg = auto_floor and (search == "full" or self._bg is None or self._bg_age >= _BG_REFRESH)
-        geom, crit, out = self._geom, self._crit, self._out
-        geom[0], geom[1], geom[2], geom[3], geom[4], geom[5] = x0, y0, x1, y1, W, H
-        geom[6], geom[10] = search == "roi", T
-        crit[3] = -1.0 if new_bg or not auto_floor else self._bg
-        status = track_region(region, geom, crit, out, self._cand)
+        new_bg = auto_floor and (not roi or self._bg is None or self._bg_age >= _BG_REFRESH)
+        status, u, v, area, n_specks, n_cand, bg = track_region(
+            region, x0, y0, x1, y1, W, H, roi, T, -1.0 if new_bg or not auto_floor else self._bg,
+            self._setup, self._crit, self._cand)
         thr_report = float(T if not self._dark else 255 - T)
+        search = "roi" if roi else "full"
         if status == VALID or status == NO_PIXELS:
             if new_bg:
-                self._bg, self._bg_age = float(out[5]), 0
+                self._bg, self._bg_age = bg, 0
             self._bg_age += 1
         if status == VALID:
-            return TrackResult(np.array([out[0], out[1]]), True, "", int(out[2]), thr_report, search)
-        area, n_specks, n_cand = int(out[2]), int(out[3]), int(out[4])
+            self._found = (u, v)
+            return TrackResult(np.array([u, v]), True, "", area, thr_report, search)
         if status == NO_BLOB:
             reason = "no blob above the threshold"
         elif status == SEVERAL:

@@ -61,7 +61,8 @@ class EncoderReader:
         if len(ql) != len(res) or (self.velocity == "difference" and self._lastl is not None
                                    and len(ql) != len(self._lastl)):
             return self._read_array(np.asarray(q_true, dtype=float), qd_true)
-        q = [_round_count(v, r) if r > 0.0 else float(v) for v, r in zip(ql, res)]
+        # _round_count inlined: k·r, or a zero with the sign of v when k = 0
+        q = [(round(v / r) * r or math.copysign(0.0, v) * r) if r > 0.0 else float(v) for v, r in zip(ql, res)]
         if self.velocity == "true" or self._lastl is None:
             qd = np.array(qd_true, dtype=float)  # first tick: the initial rate is known
         else:

@@ -270,8 +270,10 @@ class IBVSPID:
         if opts.gravity_compensation:
             tau = [t + gi for t, gi in zip(tau, self._gravity(q))]
         if opts.anti_windup and self._I is not I_prev:  # the total torque is what saturates
-            if any(abs(t) > tm for t, tm in zip(tau, self._tau_max)):
-                self._I = I_prev
+            for t, tm in zip(tau, self._tau_max):
+                if abs(t) > tm:
+                    self._I = I_prev
+                    break
         self._u_last = (ux, uy)
         self._log = (ref[0], ref[1], Y1, Y2, vt[0], vt[1], self._I[0], self._I[1], ux, uy, smin, float(damped),
                      0.0 if gap else 1.0)

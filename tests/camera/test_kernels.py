@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 import pytest
 
-from camera.kernels import SEVERAL, TRACK_STATUS, VALID, render_grey, track_region
+from camera.kernels import TRACK_STATUS, VALID, render_grey, track_region
 
 
 # ----------------------------------------------------------------------------- tracker oracle
@@ -78,13 +78,11 @@ def _scene(rng, size=48):
 
 def _kernel(region, x0, y0, x1, y1, W, H, roi, T, *, speck=2, min_area=4.0, max_area=5000.0, pad=2,
             reject_border=True, grey=True, floor=None):
-    geom = np.array([x0, y0, x1, y1, W, H, roi, reject_border, pad, speck, T, grey], np.int64)
-    crit = np.array([min_area, max_area, -1.0 if floor is None else floor, -1.0])
-    out, cand = np.empty(6), np.empty(8, np.int64)
-    status = track_region(region, geom, crit, out, cand)
-    name = TRACK_STATUS[status]
-    return (name, out[0], out[1], int(out[2]) if status > SEVERAL or status == VALID else 0, int(out[3]),
-            int(out[4]))
+    setup = np.array([reject_border, pad, speck, grey], np.int64)
+    crit = np.array([min_area, max_area, -1.0 if floor is None else floor])
+    status, u, v, area, n_specks, n_cand, _ = track_region(region, x0, y0, x1, y1, W, H, roi, T, -1.0,
+                                                           setup, crit, np.empty(8, np.int64))
+    return TRACK_STATUS[status], u, v, area, n_specks, n_cand
 
 
 @pytest.mark.parametrize("grey", [True, False])
@@ -117,13 +115,11 @@ def test_track_region_matches_the_opencv_pipeline(grey):
 def test_track_region_reports_the_background_it_estimated():
     frame = np.full((20, 20), 30, np.uint8)
     frame[8:12, 8:12] = 200
-    geom = np.array([0, 0, 20, 20, 20, 20, 0, 1, 2, 2, 128, 1], np.int64)
-    out = np.empty(6)
-    assert track_region(frame, geom, np.array([4.0, 5000.0, -1.0, -1.0]), out, np.empty(4, np.int64)) == VALID
-    assert out[5] == 30.0 and out[2] == 16 and out[0] == out[1] == 9.5
+    setup, crit, cand = np.array([1, 2, 2, 1], np.int64), np.array([4.0, 5000.0, -1.0]), np.empty(4, np.int64)
+    status, u, v, area, _, _, bg = track_region(frame, 0, 0, 20, 20, 20, 20, False, 128, -1.0, setup, crit, cand)
+    assert (status, u, v, area, bg) == (VALID, 9.5, 9.5, 16, 30.0)
     # a given background is used and passed through
-    assert track_region(frame, geom, np.array([4.0, 5000.0, -1.0, 50.0]), out, np.empty(4, np.int64)) == VALID
-    assert out[5] == 50.0
+    assert track_region(frame, 0, 0, 20, 20, 20, 20, False, 128, 50.0, setup, crit, cand)[6] == 50.0
 
 
 # ----------------------------------------------------------------------------- renderer oracle
