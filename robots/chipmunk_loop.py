@@ -16,6 +16,7 @@ expected pymunk internals are missing, and the plants then loop in Python.
 
 from __future__ import annotations
 
+import math
 import sys
 
 import numpy as np
@@ -40,7 +41,7 @@ except (ImportError, AttributeError, TypeError):  # pragma: no cover - other bui
     AVAILABLE = False
     ADDRESSES = np.zeros(5, dtype=np.uint64)
 
-__all__ = ["AVAILABLE", "ADDRESSES", "pointer", "poses_work", "segments", "substeps"]
+__all__ = ["AVAILABLE", "ADDRESSES", "pivot_gap", "pointer", "poses_work", "segments", "substeps"]
 
 
 def pointer(cdata) -> int:
@@ -100,21 +101,46 @@ if AVAILABLE:
             out[i, 1, 1] = py + s * l1[i]
 
     @njit(cache=True)
-    def substeps(fns, space, bodies, taus, dt, n):  # pragma: no cover - compiled
-        """``n`` substeps of ``dt`` [s] with the torque ``taus[i]`` [N·m] set on ``bodies[i]`` before each.
+    def pivot_gap(fns, bodies_a, anchors_a, bodies_b, anchors_b):  # pragma: no cover - compiled
+        """Largest distance [m] between ``p_a + R_a anchor_a`` and ``p_b + R_b anchor_b`` over the pivots."""
+        get_p, get_r = fns[3], fns[4]
+        gap = 0.0
+        for i in range(bodies_a.shape[0]):
+            pax, pay = _call_vect_ptr(get_p, bodies_a[i])
+            ca, sa = _call_vect_ptr(get_r, bodies_a[i])
+            pbx, pby = _call_vect_ptr(get_p, bodies_b[i])
+            cb, sb = _call_vect_ptr(get_r, bodies_b[i])
+            ax, ay, bx, by = anchors_a[i, 0], anchors_a[i, 1], anchors_b[i, 0], anchors_b[i, 1]
+            dx = (pax + ca * ax - sa * ay) - (pbx + cb * bx - sb * by)
+            dy = (pay + sa * ax + ca * ay) - (pby + sb * bx + cb * by)
+            gap = max(gap, math.sqrt(dx * dx + dy * dy))
+        return gap
+
+    @njit(cache=True)
+    def substeps(fns, space, bodies, taus, tau_max, dt, n):  # pragma: no cover - compiled
+        """``n`` substeps of ``dt`` [s] with the torque ``clip(taus[i], ±tau_max)`` [N·m] set on
+        ``bodies[i]`` before each.
 
         ``fns`` is :data:`ADDRESSES`; ``space`` and ``bodies`` (uint64) are
-        :func:`pointer` values.  Returns the angular velocity of ``bodies[0]``
-        [rad/s] after the last substep (the plant's finiteness check).
+        :func:`pointer` values.  Returns ``(stepped, ω)``: False (and nothing
+        done) when a torque is not finite, else True and the angular velocity of
+        ``bodies[0]`` [rad/s] after the last substep (the plant's finiteness check).
         """
+        m = bodies.shape[0]
+        held = np.empty(m)
+        for i in range(m):
+            t = taus[i]
+            if not math.isfinite(t):
+                return False, math.nan
+            held[i] = -tau_max if t < -tau_max else (tau_max if t > tau_max else t)
         step, set_torque, get_w = fns[0], fns[1], fns[2]
         for _ in range(n):
-            for i in range(bodies.shape[0]):
-                _call_void_ptr_f64(set_torque, bodies[i], taus[i])
+            for i in range(m):
+                _call_void_ptr_f64(set_torque, bodies[i], held[i])
             _call_void_ptr_f64(step, space, dt)
-        return _call_f64_ptr(get_w, bodies[0])
+        return True, _call_f64_ptr(get_w, bodies[0])
 else:  # pragma: no cover
-    substeps = segments = None
+    substeps = segments = pivot_gap = None
 
 _POSES_OK: bool | None = None
 

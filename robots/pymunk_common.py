@@ -157,6 +157,7 @@ class PymunkPlant:
         self.encoder_resolution_rad = np.full(n, float(encoder_resolution_rad))
         self._tau_max = float(tau_max_Nm)
         self._tau_shape = (n,)
+        self._tau_clip = self._tau_max if options.saturate else math.inf
         p = self.params
         self._b, self._c, self._ws = p.viscous_Nms, p.coulomb_Nm, p.coulomb_velocity_scale_rad_s
         self._friction = self._b > 0.0 or self._c > 0.0
@@ -228,10 +229,15 @@ class PymunkPlant:
             self._pspace = chipmunk_loop.pointer(self._cspace)
             self._pbodies = np.array([chipmunk_loop.pointer(b) for b in self._cbodies], dtype=np.uint64)
         self._compiled_links = self._compiled and chipmunk_loop.poses_work()
-        if self._compiled_links:
+        if self._compiled_links:   # the same for the link segments and the pivots' two copies
             self._plinks = np.array([chipmunk_loop.pointer(b._body) for b, _, _ in links], dtype=np.uint64)
             self._l0 = np.array([l0 for _, l0, _ in links], dtype=float)
             self._l1 = np.array([l1 for _, _, l1 in links], dtype=float)
+            P = self._pivots
+            self._pivot_args = (np.array([chipmunk_loop.pointer(a._body) for a, _, _, _ in P], dtype=np.uint64),
+                                np.array([aa for _, aa, _, _ in P], dtype=float).reshape(-1, 2),
+                                np.array([chipmunk_loop.pointer(b._body) for _, _, b, _ in P], dtype=np.uint64),
+                                np.array([ab for _, _, _, ab in P], dtype=float).reshape(-1, 2))
 
     def link_segments(self) -> np.ndarray:
         """Current end points of the links [m], shape (n, 2, 2) (the order: see the subclass)."""
@@ -268,6 +274,18 @@ class PymunkPlant:
         SimulationDiverged
             The state became non-finite.
         """
+        if (self._compiled and type(tau_Nm) is np.ndarray and tau_Nm.dtype is _F64 and type(n_substeps) is int
+                and tau_Nm.shape == self._tau_shape and n_substeps >= 1 and self._space is not None
+                and not (self._friction or self._disturbed)):
+            # the runner's call: the compiled loop checks, clips and steps (a refused torque falls through)
+            ok, w = chipmunk_loop.substeps(chipmunk_loop.ADDRESSES, self._pspace, self._pbodies, tau_Nm,
+                                           self._tau_clip, self.physics_dt_s, n_substeps)
+            if ok:
+                self._n_substeps += n_substeps
+                if not math.isfinite(w):
+                    raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = "
+                                             f"{self.t_s:.6g} s")
+                return
         if type(tau_Nm) is np.ndarray and tau_Nm.dtype is _F64 and tau_Nm.shape == self._tau_shape:
             taus = tau_Nm.tolist()          # already floats
         else:
@@ -293,8 +311,8 @@ class PymunkPlant:
         if self._friction or self._disturbed:
             self._step_loaded(taus, n_substeps, dt)
         elif self._compiled:
-            w = chipmunk_loop.substeps(chipmunk_loop.ADDRESSES, self._pspace, self._pbodies,
-                                       np.array(taus), dt, n_substeps)
+            _, w = chipmunk_loop.substeps(chipmunk_loop.ADDRESSES, self._pspace, self._pbodies,
+                                          np.array(taus), math.inf, dt, n_substeps)   # clipped above
             self._n_substeps += n_substeps
             if not math.isfinite(w):
                 raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = {self.t_s:.6g} s")
@@ -401,6 +419,8 @@ class PymunkPlant:
 
     def loop_gap_m(self) -> float:
         """Largest distance between the two bodies' copies of any pivot [m]."""
+        if self._compiled_links:
+            return chipmunk_loop.pivot_gap(chipmunk_loop.ADDRESSES, *self._pivot_args)
         gap = 0.0
         if _FAST:
             for a, (ax, ay), b, (bx, by) in self._pivots:
