@@ -32,14 +32,14 @@ try:
 
     #: addresses of void cpSpaceStep(cpSpace*, cpFloat), void cpBodySetTorque(cpBody*, cpFloat),
     #: cpFloat cpBodyGetAngularVelocity(const cpBody*), cpVect cpBodyGetPosition(const cpBody*),
-    #: cpVect cpBodyGetRotation(const cpBody*)
+    #: cpVect cpBodyGetRotation(const cpBody*), cpFloat cpBodyGetAngle(const cpBody*)
     ADDRESSES = np.array([_address("cpSpaceStep"), _address("cpBodySetTorque"),
                           _address("cpBodyGetAngularVelocity"), _address("cpBodyGetPosition"),
-                          _address("cpBodyGetRotation")], dtype=np.uint64)
+                          _address("cpBodyGetRotation"), _address("cpBodyGetAngle")], dtype=np.uint64)
     AVAILABLE = _ffi.sizeof("cpFloat") == 8 and _ffi.sizeof("void *") == 8
 except (ImportError, AttributeError, TypeError):  # pragma: no cover - other builds
     AVAILABLE = False
-    ADDRESSES = np.zeros(5, dtype=np.uint64)
+    ADDRESSES = np.zeros(6, dtype=np.uint64)
 
 __all__ = ["AVAILABLE", "ADDRESSES", "pivot_gap", "pointer", "poses_work", "segments", "substeps"]
 
@@ -117,28 +117,39 @@ if AVAILABLE:
         return gap
 
     @njit(cache=True)
-    def substeps(fns, space, bodies, taus, tau_max, dt, n):  # pragma: no cover - compiled
+    def substeps(fns, space, bodies, taus, tau_max, dt, n, ee, ee_local, state):  # pragma: no cover
         """``n`` substeps of ``dt`` [s] with the torque ``clip(taus[i], ±tau_max)`` [N·m] set on
         ``bodies[i]`` before each.
 
-        ``fns`` is :data:`ADDRESSES`; ``space`` and ``bodies`` (uint64) are
-        :func:`pointer` values.  Returns ``(stepped, ω)``: False (and nothing
-        done) when a torque is not finite, else True and the angular velocity of
-        ``bodies[0]`` [rad/s] after the last substep (the plant's finiteness check).
+        ``fns`` is :data:`ADDRESSES`; ``space``, ``bodies`` and ``ee`` (uint64)
+        are :func:`pointer` values.  Returns False (and does nothing) when a
+        torque is not finite; else True, with ``state`` (2m + 2) filled after the
+        last substep: the m angles [rad], the m rates [rad/s] of ``bodies`` and
+        the world point [m] of ``ee_local`` on the body ``ee``.
         """
         m = bodies.shape[0]
         held = np.empty(m)
         for i in range(m):
             t = taus[i]
             if not math.isfinite(t):
-                return False, math.nan
+                return False
             held[i] = -tau_max if t < -tau_max else (tau_max if t > tau_max else t)
-        step, set_torque, get_w = fns[0], fns[1], fns[2]
+        step, set_torque, get_w, get_p, get_r, get_a = fns[0], fns[1], fns[2], fns[3], fns[4], fns[5]
         for _ in range(n):
             for i in range(m):
                 _call_void_ptr_f64(set_torque, bodies[i], held[i])
             _call_void_ptr_f64(step, space, dt)
-        return True, _call_f64_ptr(get_w, bodies[0])
+        for i in range(m):
+            state[i] = _call_f64_ptr(get_a, bodies[i])
+            state[m + i] = _call_f64_ptr(get_w, bodies[i])
+        px, py = _call_vect_ptr(get_p, ee)
+        c, s = _call_vect_ptr(get_r, ee)
+        lx, ly = ee_local[0], ee_local[1]
+        state[2 * m] = px + c * lx - s * ly
+        state[2 * m + 1] = py + s * lx + c * ly
+        return True
+
+
 else:  # pragma: no cover
     substeps = segments = pivot_gap = None
 

@@ -163,6 +163,7 @@ class PymunkPlant:
         self._friction = self._b > 0.0 or self._c > 0.0
         self._gravity = float(gravity_m_s2)
         self._n_substeps = 0
+        self._after_step = None
         self.set_disturbance(options.disturbance_N)
 
     # ------------------------------------------------------------------ construction
@@ -224,12 +225,14 @@ class PymunkPlant:
         self._links_spec = list(links)
         self._cspace = self._space._space if _FAST else None
         self._cbodies = tuple(b._body for b in self._active) if _FAST else ()
-        self._compiled = _FAST and _COMPILED
-        if self._compiled:   # addresses for the compiled loop (valid while the space and bodies live)
+        self._compiled = _FAST and _COMPILED and chipmunk_loop.poses_work()
+        self._after_step = None   # [q..., qd..., x_E, y_E] after the last compiled step, None otherwise
+        if self._compiled:   # addresses for the compiled loops (valid while the space and bodies live)
             self._pspace = chipmunk_loop.pointer(self._cspace)
             self._pbodies = np.array([chipmunk_loop.pointer(b) for b in self._cbodies], dtype=np.uint64)
-        self._compiled_links = self._compiled and chipmunk_loop.poses_work()
-        if self._compiled_links:   # the same for the link segments and the pivots' two copies
+            eb, elx, ely = ee
+            self._pee, self._ee_local = chipmunk_loop.pointer(eb._body), np.array([elx, ely], dtype=float)
+            self._state_buf = np.empty(2 * len(self._cbodies) + 2)
             self._plinks = np.array([chipmunk_loop.pointer(b._body) for b, _, _ in links], dtype=np.uint64)
             self._l0 = np.array([l0 for _, l0, _ in links], dtype=float)
             self._l1 = np.array([l1 for _, _, l1 in links], dtype=float)
@@ -241,7 +244,7 @@ class PymunkPlant:
 
     def link_segments(self) -> np.ndarray:
         """Current end points of the links [m], shape (n, 2, 2) (the order: see the subclass)."""
-        if self._compiled_links:
+        if self._compiled:
             out = np.empty((self._l0.shape[0], 2, 2))
             chipmunk_loop.segments(chipmunk_loop.ADDRESSES, self._plinks, self._l0, self._l1, out)
             return out
@@ -278,11 +281,12 @@ class PymunkPlant:
                 and tau_Nm.shape == self._tau_shape and n_substeps >= 1 and self._space is not None
                 and not (self._friction or self._disturbed)):
             # the runner's call: the compiled loop checks, clips and steps (a refused torque falls through)
-            ok, w = chipmunk_loop.substeps(chipmunk_loop.ADDRESSES, self._pspace, self._pbodies, tau_Nm,
-                                           self._tau_clip, self.physics_dt_s, n_substeps)
-            if ok:
+            buf = self._state_buf
+            if chipmunk_loop.substeps(chipmunk_loop.ADDRESSES, self._pspace, self._pbodies, tau_Nm, self._tau_clip,
+                                      self.physics_dt_s, n_substeps, self._pee, self._ee_local, buf):
                 self._n_substeps += n_substeps
-                if not math.isfinite(w):
+                self._after_step = state = buf.tolist()
+                if not math.isfinite(state[self.n_active]):
                     raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = "
                                              f"{self.t_s:.6g} s")
                 return
@@ -308,15 +312,9 @@ class PymunkPlant:
             m = self._tau_max
             taus = [m if t > m else (-m if t < -m else t) for t in taus]
         dt = self.physics_dt_s
+        self._after_step = None
         if self._friction or self._disturbed:
             self._step_loaded(taus, n_substeps, dt)
-        elif self._compiled:
-            _, w = chipmunk_loop.substeps(chipmunk_loop.ADDRESSES, self._pspace, self._pbodies,
-                                          np.array(taus), math.inf, dt, n_substeps)   # clipped above
-            self._n_substeps += n_substeps
-            if not math.isfinite(w):
-                raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = {self.t_s:.6g} s")
-            return
         else:   # the public API (other pymunk builds)
             for _ in range(n_substeps):
                 for body, t in zip(self._active, taus):
@@ -383,6 +381,10 @@ class PymunkPlant:
 
     def state_lists(self) -> tuple[list, list]:
         """``(q, qd)`` as lists of floats (what the runner reads at every control tick)."""
+        s = self._after_step
+        if s is not None:   # as the compiled step left it
+            n = self.n_active
+            return s[:n], s[n:2 * n]
         if _FAST:
             cb = self._cbodies
             return [_angle(b) for b in cb], [_omega(b) for b in cb]
@@ -399,6 +401,9 @@ class PymunkPlant:
 
     def p_WE_xy(self) -> tuple[float, float]:
         """:attr:`p_WE` as two floats (no array: what the runner samples for the camera)."""
+        s = self._after_step
+        if s is not None:   # as the compiled step left it
+            return s[-2], s[-1]
         if _FAST:
             b, lx, ly = self._ee
             cb = b._body
@@ -419,7 +424,7 @@ class PymunkPlant:
 
     def loop_gap_m(self) -> float:
         """Largest distance between the two bodies' copies of any pivot [m]."""
-        if self._compiled_links:
+        if self._compiled:
             return chipmunk_loop.pivot_gap(chipmunk_loop.ADDRESSES, *self._pivot_args)
         gap = 0.0
         if _FAST:

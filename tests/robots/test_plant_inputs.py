@@ -47,7 +47,7 @@ def test_public_api_fallback_gives_the_same_trajectory(name, monkeypatch):
     def run():
         plant = model.plant()
         plant.reset(model.home())
-        paths.append((plant._compiled, plant._compiled_links))
+        paths.append(plant._compiled)
         out = []
         for k in range(30):
             plant.step(0.02 * np.cos(0.2 * k + np.arange(model.n_active)), 4)
@@ -58,5 +58,5 @@ def test_public_api_fallback_gives_the_same_trajectory(name, monkeypatch):
     fast = run()
     monkeypatch.setattr(pc, "_FAST", False)
     slow = run()
-    assert paths == [(chipmunk_loop.AVAILABLE, chipmunk_loop.poses_work()), (False, False)]
+    assert paths == [chipmunk_loop.AVAILABLE and chipmunk_loop.poses_work(), False]
     np.testing.assert_allclose(slow, fast, rtol=0, atol=1e-12)
