@@ -328,9 +328,18 @@ class PinholeCamera:
     def in_view(self, uv_px: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
         """True where ``uv_px`` (N, 2) lies inside the image, ``margin_px`` from its border."""
         uv = np.atleast_2d(np.asarray(uv_px, dtype=float))
+        lo, hi_u, hi_v = self._view_box(margin_px)
+        return (uv[:, 0] >= lo) & (uv[:, 0] <= hi_u) & (uv[:, 1] >= lo) & (uv[:, 1] <= hi_v)
+
+    def sees(self, u: float, v: float, margin_px: float = 0.0) -> bool:
+        """:meth:`in_view` of one image point ``(u, v)`` [px] on plain floats (False for NaN)."""
+        lo, hi_u, hi_v = self._view_box(margin_px)
+        return lo <= u <= hi_u and lo <= v <= hi_v
+
+    def _view_box(self, margin_px: float) -> tuple[float, float, float]:
+        """``(lo, hi_u, hi_v)``: the image covers pixel centres ``-0.5 … width − 0.5`` (OpenCV)."""
         lo = -0.5 + margin_px
-        return ((uv[:, 0] >= lo) & (uv[:, 0] <= self.width - 0.5 - margin_px)
-                & (uv[:, 1] >= lo) & (uv[:, 1] <= self.height - 0.5 - margin_px))
+        return lo, self.width - 0.5 - margin_px, self.height - 0.5 - margin_px
 
     # ------------------------------------------------------------------ planar model
     def planar(self, tol: float = 1e-9) -> PlanarCamera:

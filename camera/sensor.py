@@ -13,8 +13,9 @@ the runner may set ``sensor.links_W`` ((n, 2, 2) segment end points [m]) and
 ``sensor.target_px`` ((2,) [px]) to have them drawn; both default to None.
 
 With ``render=False`` ("ground truth" mode) no image is made: the feature is
-the exact projection of the mean sampled position, still invalid (NaN) when
-it is behind the camera or outside the image, occluded or dropped.
+the exact image of the marker (the mean of the sample images, as the blurred
+disc's centroid), still invalid (NaN) when it is behind the camera or outside
+the image, occluded or dropped.
 """
 
 from __future__ import annotations
@@ -89,20 +90,6 @@ def _all_finite(P: np.ndarray) -> bool:
     return True
 
 
-def _mean_rows(P: np.ndarray) -> tuple[float, float]:
-    """``P.mean(axis=0)`` of (k, 2) rows as two floats, for a few rows on plain floats (numpy sums axis 0 in row order:
-    the same result)."""
-    if P.shape[0] > 16:
-        return tuple(P.mean(axis=0).tolist())
-    rows = P.tolist()
-    sx, sy = rows[0]
-    for x, y in rows[1:]:
-        sx += x
-        sy += y
-    k = len(rows)
-    return sx / k, sy / k
-
-
 class CameraSensor:
     """Synthetic camera + tracker satisfying ``vservo.interfaces.Sensor``.
 
@@ -165,10 +152,18 @@ class CameraSensor:
         self.last_true_uv_px = _NAN2
 
     def true_uv_px(self, p_WE_samples: np.ndarray) -> np.ndarray:
-        """Exact image [px] of the mean sampled position (NaN behind the camera)."""
-        P = np.asarray(p_WE_samples, dtype=float).reshape(-1, 2)
-        x, y = _mean_rows(P)
-        return np.array(self.camera.project_xy(x, y))
+        """Exact image [px] of the marker: the mean of the sample images in front of the camera
+        (NaN if none) — the centroid of the blurred marker the renderer draws."""
+        su = sv = 0.0
+        k = 0
+        project = self.camera.project_xy
+        for x, y in np.asarray(p_WE_samples, dtype=float).reshape(-1, 2).tolist():
+            u, v = project(x, y)
+            if u == u:   # not NaN: in front of the camera
+                su += u
+                sv += v
+                k += 1
+        return np.array([su / k, sv / k]) if k else _NAN2
 
     def capture(self, t_s: float, p_WE_samples: np.ndarray) -> Measurement:
         """One frame: ``p_WE_samples`` (k, 2) [m] are the positions over the exposure."""
@@ -192,8 +187,7 @@ class CameraSensor:
             u, v = uv.tolist()
             if not math.isfinite(u):
                 return Measurement(t_s, _NAN2, False, "marker behind the camera")
-            cam = self.camera
-            if not (-0.5 <= u <= cam.width - 0.5 and -0.5 <= v <= cam.height - 0.5):  # in_view
+            if not self.camera.sees(u, v):
                 return Measurement(t_s, _NAN2, False,
                                    f"marker out of view (u, v = {uv[0]:.1f}, {uv[1]:.1f} px)")
             return Measurement(t_s, uv, True)

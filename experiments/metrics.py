@@ -20,11 +20,7 @@ import math
 
 import numpy as np
 
-
-def square_levels(t: np.ndarray, amplitude_px: float, frequency_hz: float, phase_deg: float) -> np.ndarray:
-    """Raw (unfiltered) square-wave offset: ``+A`` in the first half of each period, ``−A`` in the second."""
-    frac = np.mod(frequency_hz * t + phase_deg / 360.0, 1.0)
-    return np.where(frac < 0.5, amplitude_px, -amplitude_px)
+from vservo.references import SquareWaveParams
 
 
 def _first_crossing(t: np.ndarray, x: np.ndarray, level: float) -> float:
@@ -57,8 +53,7 @@ def step_segment(t: np.ndarray, y: np.ndarray, y0: float, r: float, settle_frac:
     return {"rise_time_s": t90 - t10, "overshoot_pct": overshoot, "settling_time_s": settling}
 
 
-def square_metrics(t: np.ndarray, y: np.ndarray, valid: np.ndarray, center_px: np.ndarray,
-                   amplitude_px: float, frequency_hz: float, phases_deg: tuple[float, float]) -> dict:
+def square_metrics(t: np.ndarray, y: np.ndarray, valid: np.ndarray, reference: SquareWaveParams) -> dict:
     """Square-reference metrics over both image axes.
 
     Parameters
@@ -66,14 +61,16 @@ def square_metrics(t: np.ndarray, y: np.ndarray, valid: np.ndarray, center_px: n
     t : (T,) control-tick times [s]
     y : (T, 2) measured feature [px] (NaN where invalid)
     valid : (T,) bool
-    center_px : (2,) reference centre [px]; the raw reference is ``center + square_levels``
-    amplitude_px, frequency_hz : square-wave amplitude [px] and frequency [Hz]
-    phases_deg : phase of the u and v waves [deg]
+    reference : SquareWaveParams
+        The reference the run tracked; its unfiltered levels ``raw_px(t)``
+        define the segments (one per level) and the levels to reach.
     """
-    half = 0.5 / frequency_hz
+    raw_uv = reference.raw_px(t)
     segs, sse, before = [], [], []
     for axis in range(2):
-        raw = center_px[axis] + square_levels(t, amplitude_px, frequency_hz, phases_deg[axis])
+        raw = raw_uv[:, axis]
+        half = 0.5 / reference.frequency_hz[axis]
+        c = reference.center_px[axis]
         switches = [0] + list(np.nonzero(np.diff(raw) != 0)[0] + 1)
         for j, i0 in enumerate(switches):
             i1 = switches[j + 1] if j + 1 < len(switches) else len(t)
@@ -82,7 +79,7 @@ def square_metrics(t: np.ndarray, y: np.ndarray, valid: np.ndarray, center_px: n
                 continue
             span = tt[-1] - tt[0]
             r = raw[i0]
-            y0 = center_px[axis] if i0 == 0 else y[i0 - 1, axis]
+            y0 = c if i0 == 0 else y[i0 - 1, axis]
             if np.isnan(y0):
                 y0 = yy[ok][0]
             ends = i1 < len(t)

@@ -215,10 +215,8 @@ class SquareExperiment(Experiment):
 
     def metrics(self, cfg: SquareConfig, setup: Setup, result: RunResult) -> dict:
         log = result.log
-        r = cfg.reference
         y = np.stack([log["u_px"], log["v_px"]], axis=1)
-        m = square_metrics(log["t_s"], y, log["valid"] > 0.5, np.asarray(setup.extra["reference_center_px"]),
-                           r.amplitude_px, r.frequency_hz, (0.0, r.phase_v_deg))
+        m = square_metrics(log["t_s"], y, log["valid"] > 0.5, setup.controller.reference.params)
         n = setup.plant.n_active
         m["max_abs_torque_Nm"] = [float(np.max(np.abs(log[f"tau{i + 1}"]))) for i in range(n)]
         return m

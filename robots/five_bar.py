@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from robots import five_bar_dynamics as fd
-from robots.params import FiveBarParams
+from robots.params import FiveBarParams, joint_friction_Nm
 from robots.planar_geometry import floats, leg_ik, unwrap_near, wrap_into
 from vsbase.errors import ParameterError
 
@@ -166,15 +166,15 @@ class FiveBar:
         Row 0, 1: CG velocity x, y [m/rad]; row 2: link angular rate [1].
         """
         st = self._state(*_vec2("q", q))
-        c2, s2, c5, s5, c3, s3, c4, s4 = st[:8]
-        j3a, j3b, j4a, j4b = fd.passive_rows(self._k, st)
-        k = self._k
-        L2, L5, r2, r3, r4, r5 = k[1], k[4], k[13], k[14], k[15], k[16]
-        return np.array([
-            [[-r2 * s2, 0.0], [r2 * c2, 0.0], [1.0, 0.0]],
-            [[-L2 * s2 - r3 * s3 * j3a, -r3 * s3 * j3b], [L2 * c2 + r3 * c3 * j3a, r3 * c3 * j3b], [j3a, j3b]],
-            [[-r4 * s4 * j4a, -L5 * s5 - r4 * s4 * j4b], [r4 * c4 * j4a, L5 * c5 + r4 * c4 * j4b], [j4a, j4b]],
-            [[0.0, -r5 * s5], [0.0, r5 * c5], [0.0, 1.0]]])
+        c2, s2, c5, s5 = st[:4]
+        rows = fd.passive_rows(self._k, st)
+        j3a, j3b, j4a, j4b = rows
+        x3a, y3a, x3b, y3b, x4a, y4a, x4b, y4b = fd.coupler_cg_jacobians(self._k, st, rows)
+        r2, r5 = self._k[13], self._k[16]
+        return np.array([[[-r2 * s2, 0.0], [r2 * c2, 0.0], [1.0, 0.0]],
+                         [[x3a, x3b], [y3a, y3b], [j3a, j3b]],
+                         [[x4a, x4b], [y4a, y4b], [j4a, j4b]],
+                         [[0.0, -r5 * s5], [0.0, r5 * c5], [0.0, 1.0]]])
 
     def inverse_acceleration(self, p, v, a, q_near=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Inverse kinematics of position, velocity and acceleration (eqs. 18, 44–45).
@@ -268,9 +268,7 @@ class FiveBar:
 
     def friction(self, qd) -> np.ndarray:
         """Active-joint friction torque ``b ω + c tanh(ω/ω_s)`` [N·m] (opposes motion when subtracted)."""
-        p = self.params
-        w = np.asarray(qd, dtype=float)
-        return p.viscous_Nms * w + p.coulomb_Nm * np.tanh(w / p.coulomb_velocity_scale_rad_s)
+        return np.asarray(joint_friction_Nm(self.params, qd))
 
     def forward_dynamics(self, q, qd, tau, f_WE=None) -> np.ndarray:
         """``α = M⁻¹ (τ − τ_f(ω) + Jᵀ F − C ω − g)`` [rad/s²] with a force ``F`` [N] at P."""

@@ -117,6 +117,16 @@ def passive_rows(k: tuple, st: tuple) -> tuple[float, float, float, float]:
     return -L2 * s42 * i3, L5 * s45 * i3, L2 * s32 * i4, -L5 * s35 * i4
 
 
+def coupler_cg_jacobians(k: tuple, st: tuple, rows: tuple) -> tuple:
+    """Columns a (ω2) and b (ω5) of the couplers' CG velocity Jacobians (eqs. 37, 40) [m/rad]:
+    ``(x3a, y3a, x3b, y3b, x4a, y4a, x4b, y4b)``; ``rows`` from :func:`passive_rows`."""
+    L2, L5, r3, r4 = k[1], k[4], k[14], k[15]
+    c2, s2, c5, s5, c3, s3, c4, s4 = st[:8]
+    j3a, j3b, j4a, j4b = rows
+    return (-L2 * s2 - r3 * s3 * j3a, L2 * c2 + r3 * c3 * j3a, -r3 * s3 * j3b, r3 * c3 * j3b,
+            -r4 * s4 * j4a, r4 * c4 * j4a, -L5 * s5 - r4 * s4 * j4b, L5 * c5 + r4 * c4 * j4b)
+
+
 def dynamics(k: tuple, st: tuple, rows: tuple, w2: float, w5: float, with_bias: bool = True) -> tuple:
     """``M`` (3 entries), ``g`` and ``C(θ, ω) ω`` on floats.
 
@@ -129,11 +139,7 @@ def dynamics(k: tuple, st: tuple, rows: tuple, w2: float, w5: float, with_bias: 
     (L1, L2, L3, L4, L5, m2, m3, m4, m5, I2, I3, I4, I5, r2, r3, r4, r5, g0, Jr, _, _) = k
     c2, s2, c5, s5, c3, s3, c4, s4 = st[:8]
     j3a, j3b, j4a, j4b = rows
-    # link Jacobians (CG velocity x, y; angular rate) columns a (ω2) and b (ω5)
-    x3a, y3a = -L2 * s2 - r3 * s3 * j3a, L2 * c2 + r3 * c3 * j3a
-    x3b, y3b = -r3 * s3 * j3b, r3 * c3 * j3b
-    x4a, y4a = -r4 * s4 * j4a, r4 * c4 * j4a
-    x4b, y4b = -L5 * s5 - r4 * s4 * j4b, L5 * c5 + r4 * c4 * j4b
+    x3a, y3a, x3b, y3b, x4a, y4a, x4b, y4b = coupler_cg_jacobians(k, st, rows)
     M00 = m2 * r2 * r2 + I2 + Jr + m3 * (x3a * x3a + y3a * y3a) + I3 * j3a * j3a \
         + m4 * (x4a * x4a + y4a * y4a) + I4 * j4a * j4a
     M01 = m3 * (x3a * x3b + y3a * y3b) + I3 * j3a * j3b + m4 * (x4a * x4b + y4a * y4b) + I4 * j4a * j4b

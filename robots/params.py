@@ -12,10 +12,26 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from vsbase.errors import ParameterError
 from vsbase.params import check_choice, check_finite, check_int, check_nonnegative, check_positive
 
-__all__ = ["FiveBarParams", "ThreeRRRParams"]
+__all__ = ["FiveBarParams", "ThreeRRRParams", "joint_friction_Nm"]
+
+
+def joint_friction_Nm(p, w_rad_s):
+    """Active-joint friction ``τ_f = b ω + c tanh(ω/ω_s)`` [N·m] at the rates ``ω`` [rad/s].
+
+    ``p`` is a :class:`FiveBarParams` or :class:`ThreeRRRParams` (``b =
+    viscous_Nms``, ``c = coulomb_Nm``, ``ω_s = coulomb_velocity_scale_rad_s``);
+    the torque opposes the motion when subtracted.  Floats in, a float out;
+    arrays in, an array out.  (The pymunk plants inline the same formula in
+    their substep loop.)
+    """
+    w = np.asarray(w_rad_s, dtype=float)
+    out = p.viscous_Nms * w + p.coulomb_Nm * np.tanh(w / p.coulomb_velocity_scale_rad_s)
+    return float(out) if out.ndim == 0 else out
 
 
 def _check_friction(p) -> None:

@@ -325,7 +325,8 @@ class PymunkPlant:
             raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = {self.t_s:.6g} s")
 
     def _step_loaded(self, taus: list, n_substeps: int, dt: float) -> None:
-        """Substeps with joint friction and/or the end-effector disturbance re-applied each time."""
+        """Substeps with joint friction (:func:`robots.params.joint_friction_Nm`, inlined: it runs
+        per substep) and/or the end-effector disturbance re-applied each time."""
         bv, bc, ws, tanh = self._b, self._c, self._ws, math.tanh
         fx, fy, dist = self._fx, self._fy, self._disturbed
         if _FAST:   # the same arithmetic on the cffi getters/setters

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from robots import three_rrr_dynamics as td
-from robots.params import ThreeRRRParams
+from robots.params import ThreeRRRParams, joint_friction_Nm
 from robots.planar_geometry import floats, unwrap_near, wrap_into
 from vsbase.errors import ParameterError, SingularConfiguration
 
@@ -140,31 +140,18 @@ class ThreeRRR:
     def W(self, x) -> np.ndarray:
         """``W = ∂q/∂X`` (6, 2), rows ``(q1, q2, q3, α1, α2, α3)`` [1/m]."""
         xx, yy = _vec("x", x, 2)
-        L = self._k[0]
         out = np.empty((6, 2))
         for i in range(3):
-            q, a, ca, sa = td.arm_ik(self._k, i, xx, yy)
-            inv = 1.0 / (L * sa)
-            out[i] = math.cos(q + a) * inv, math.sin(q + a) * inv
-            out[3 + i] = -(math.cos(q) + math.cos(q + a)) * inv, -(math.sin(q) + math.sin(q + a)) * inv
+            out[i], out[3 + i] = td.arm_rows(self._k, i, xx, yy)[4:6]
         return out
 
     def Wdot(self, x, v) -> np.ndarray:
         """``Ẇ = dW/dt`` (6, 2) along ``(X, Ẋ)`` [1/(m·s)], from the closed form of the rows."""
         xx, yy = _vec("x", x, 2)
         vx, vy = _vec("v", v, 2)
-        L = self._k[0]
         out = np.empty((6, 2))
         for i in range(3):
-            q, a, ca, sa = td.arm_ik(self._k, i, xx, yy)
-            cq, sq, cqa, sqa = math.cos(q), math.sin(q), math.cos(q + a), math.sin(q + a)
-            inv = 1.0 / (L * sa)
-            qd = (cqa * vx + sqa * vy) * inv
-            ad = -((cq + cqa) * vx + (sq + sqa) * vy) * inv
-            f = ca * ad * inv / sa
-            out[i] = -(qd + ad) * sqa * inv - cqa * f, (qd + ad) * cqa * inv - sqa * f
-            out[3 + i] = ((qd * sq + (qd + ad) * sqa) * inv + (cq + cqa) * f,
-                          -(qd * cq + (qd + ad) * cqa) * inv + (sq + sqa) * f)
+            out[i], out[3 + i] = td.arm_rows(self._k, i, xx, yy, vx, vy)[6:8]
         return out
 
     def joint_points(self, x) -> np.ndarray:
@@ -264,9 +251,7 @@ class ThreeRRR:
 
     def friction(self, qd_active) -> np.ndarray:
         """Active-joint friction torque ``b ω + c tanh(ω/ω_s)`` [N·m]."""
-        p = self.params
-        w = np.asarray(qd_active, dtype=float)
-        return p.viscous_Nms * w + p.coulomb_Nm * np.tanh(w / p.coulomb_velocity_scale_rad_s)
+        return np.asarray(joint_friction_Nm(self.params, qd_active))
 
     # ------------------------------------------------------------------ misc
     def workspace_center(self) -> np.ndarray:

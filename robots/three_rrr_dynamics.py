@@ -27,7 +27,7 @@ from numba import njit
 
 from vsbase.errors import SingularConfiguration, UnreachablePoint
 
-__all__ = ["constants", "arm_ik", "task_terms", "fk_point", "fk_S"]
+__all__ = ["constants", "arm_ik", "arm_rows", "task_terms", "fk_point", "fk_S"]
 
 
 def constants(p) -> tuple:
@@ -58,6 +58,34 @@ def arm_ik(k: tuple, i: int, x: float, y: float) -> tuple[float, float, float, f
     return math.atan2(ry, rx) - 0.5 * a, a, ca, sa
 
 
+def arm_rows(k: tuple, i: int, x: float, y: float, vx: float = 0.0, vy: float = 0.0) -> tuple:
+    """Arm i's rows of ``W`` and ``Ẇ`` at ``X`` moving at ``v``.
+
+    Returns ``(ca, sa, qd, ad, wq, wa, dq, da)``: ``cos α_i, sin α_i``, the arm's
+    rates ``q̇_i, α̇_i`` [rad/s], the rows ``wq = ∂q_i/∂X``, ``wa = ∂α_i/∂X``
+    [1/m] (module docstring) and their time derivatives ``dq, da`` [1/(m·s)]:
+
+    .. math::  \\dot w_q = \\frac{(q̇+α̇)\\, e^\\perp(q+α)}{L \\sin α} - w_q \\frac{α̇ \\cos α}{\\sin α},\\qquad
+               \\dot w_α = -\\frac{q̇\\, e^\\perp(q) + (q̇+α̇)\\, e^\\perp(q+α)}{L \\sin α} - w_α \\frac{α̇ \\cos α}{\\sin α}
+
+    with ``e^⊥(φ) = (−sin φ, cos φ)``.
+    """
+    L = k[0]
+    q, a, ca, sa = arm_ik(k, i, x, y)
+    cq, sq = math.cos(q), math.sin(q)
+    cqa, sqa = math.cos(q + a), math.sin(q + a)
+    inv = 1.0 / (L * sa)
+    wq0, wq1 = cqa * inv, sqa * inv
+    wa0, wa1 = -(cq + cqa) * inv, -(sq + sqa) * inv
+    qd = wq0 * vx + wq1 * vy
+    ad = wa0 * vx + wa1 * vy
+    qad = qd + ad
+    f = ca * ad * inv / sa
+    dq = (-qad * sqa * inv - cqa * f, qad * cqa * inv - sqa * f)
+    da = ((qd * sq + qad * sqa) * inv + (cq + cqa) * f, -(qd * cq + qad * cqa) * inv + (sq + sqa) * f)
+    return ca, sa, qd, ad, (wq0, wq1), (wa0, wa1), dq, da
+
+
 def task_terms(k: tuple, x: float, y: float, vx: float, vy: float, with_c: bool = True) -> tuple:
     """``M`` (3 entries), ``C`` (4 entries, row-major) and ``S`` (6 entries) at ``X`` moving at ``v``.
 
@@ -67,18 +95,12 @@ def task_terms(k: tuple, x: float, y: float, vx: float, vy: float, with_c: bool 
         ``(M00, M01, M11, C00, C01, C10, C11, S)`` with ``S`` a flat tuple of the
         three rows ``(S_i0, S_i1)``; ``C = 0`` when ``with_c`` is False.
     """
-    L = k[0]
     l, b, g = k[3]
     M00 = M01 = M11 = 0.0
     C00 = C01 = C10 = C11 = 0.0
     S = []
     for i in range(3):
-        q, a, ca, sa = arm_ik(k, i, x, y)
-        cq, sq = math.cos(q), math.sin(q)
-        cqa, sqa = math.cos(q + a), math.sin(q + a)
-        inv = 1.0 / (L * sa)
-        wq0, wq1 = cqa * inv, sqa * inv
-        wa0, wa1 = -(cq + cqa) * inv, -(sq + sqa) * inv
+        ca, sa, qd, ad, (wq0, wq1), (wa0, wa1), (dq0, dq1), (da0, da1) = arm_rows(k, i, x, y, vx, vy)
         S.append(wq0)
         S.append(wq1)
         m00, m01, m11 = l + 2.0 * b * ca, g + b * ca, g
@@ -90,15 +112,7 @@ def task_terms(k: tuple, x: float, y: float, vx: float, vy: float, with_c: bool 
         M11 += wq1 * A01 + wa1 * A11
         if not with_c:
             continue
-        qd = wq0 * vx + wq1 * vy
-        ad = wa0 * vx + wa1 * vy
         qad = qd + ad
-        f = ca * ad * inv / sa
-        # Ẇ rows
-        dq0 = -qad * sqa * inv - cqa * f
-        dq1 = qad * cqa * inv - sqa * f
-        da0 = (qd * sq + qad * sqa) * inv + (cq + cqa) * f
-        da1 = -(qd * cq + qad * cqa) * inv + (sq + sqa) * f
         # C̄ W
         h = b * sa
         c00, c01, c10 = -h * ad, -h * qad, h * qd

@@ -69,6 +69,16 @@ class SquareWaveParams:
         _check_pair("phase_rad", self.phase_rad)
         check_nonnegative("prefilter_rad_s", self.prefilter_rad_s)
 
+    def raw_px(self, t_s) -> np.ndarray:
+        """The unfiltered reference ``raw(t)`` [px] at the times ``t_s`` (T,) → (T, 2).
+
+        The arithmetic of :class:`SquareWaveReference` (``frac`` gets 1e-9 so that a
+        switch instant computed with rounding error falls after the switch), vectorised.
+        """
+        t = np.asarray(t_s, dtype=float).reshape(-1, 1)
+        frac = np.mod(np.asarray(self.frequency_hz) * t + np.asarray(self.phase_rad) / _TWO_PI + 1e-9, 1.0)
+        return np.asarray(self.center_px) + np.asarray(self.amplitude_px) * np.where(frac < 0.5, 1.0, -1.0)
+
 
 @dataclass(frozen=True)
 class StepParams:

@@ -190,3 +190,13 @@ def test_project_xy_is_project_of_a_plane_point():
     for cam in cams:
         for x, y in rng.uniform(-2.0, 2.0, (400, 2)).tolist():     # far enough to pass behind the tilted one
             np.testing.assert_allclose(cam.project_xy(x, y), cam.project(np.array([x, y])), rtol=1e-12, atol=1e-9)
+
+
+def test_sees_is_in_view_of_one_point():
+    cam = PinholeCamera.looking_down((0.0, 0.0), height_m=0.5, scale_px_per_m=1800.0, width=64, height=48)
+    rng = np.random.default_rng(2)
+    uv = np.vstack([rng.uniform(-3.0, 70.0, (300, 2)), [[-0.5, -0.5], [63.5, 47.5], [63.51, 0.0], [np.nan, 1.0]]])
+    for margin in (0.0, 2.0):
+        want = cam.in_view(uv, margin)
+        assert [cam.sees(u, v, margin) for u, v in uv.tolist()] == want.tolist()
+        assert want.any() and not want.all()

@@ -135,3 +135,21 @@ def test_bad_parameters():
         s.capture(0.0, np.zeros((2, 3)))
     with pytest.raises(ParameterError, match="rng"):
         s.reset(42)
+
+
+def test_the_truth_is_the_mean_of_the_sample_images_in_every_mode():
+    # a tilted camera, where the image of the mean position is not the mean of the images
+    import cv2
+    R = cv2.Rodrigues(np.array([0.5, 0.2, 0.0]))[0] @ np.diag([1.0, -1.0, -1.0])
+    cam = PinholeCamera.from_pose(R, (0.0, 0.0, 0.4), fx=900.0, fy=900.0, cx=64.0, cy=64.0, fps=250.0,
+                                  exposure_s=2e-3)
+    P = np.array([[-0.01, 0.0], [0.0, 0.004], [0.012, 0.008]])
+    want = cam.project(P).mean(axis=0)
+    assert np.linalg.norm(want - cam.project(P.mean(axis=0))) > 1e-3      # the two differ here
+    faults = FrameFaults(occlusions_s=((1.0, 2.0),))
+    for render in (True, False):
+        s = CameraSensor(cam, style=STYLE, render=render, faults=faults, blur_samples=3)
+        s.reset(np.random.default_rng(0))
+        for t in (0.5, 1.5):                                                # visible, then occluded
+            s.capture(t, P)
+            np.testing.assert_allclose(s.last_true_uv_px, want, rtol=0, atol=1e-9)

@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from experiments.metrics import square_levels, square_metrics, step_segment
+from experiments.metrics import square_metrics, step_segment
+from vservo.references import SquareWaveParams, SquareWaveReference
 
 
 def test_first_order_step():
@@ -33,13 +34,15 @@ def test_square_metrics_on_perfect_first_order_tracking():
     t = np.arange(0, 10 + dt / 2, dt)
     c = np.array([64.0, 64.0])
     y = np.zeros((len(t), 2))
-    for axis, ph in enumerate((0.0, 90.0)):
-        raw = c[axis] + square_levels(t, A, f, ph)
+    ref = SquareWaveParams(center_px=tuple(c), amplitude_px=(A, A), frequency_hz=(f, f),
+                           phase_rad=(0.0, math.pi / 2), prefilter_rad_s=0.0)
+    for axis in range(2):
+        raw = ref.raw_px(t)[:, axis]
         state = c[axis]
         for k in range(len(t)):  # exact first-order response to the raw square
             state = raw[k] + (state - raw[k]) * math.exp(-dt / tau)
             y[k, axis] = state
-    m = square_metrics(t, y, np.ones(len(t), bool), c, A, f, (0.0, 90.0))
+    m = square_metrics(t, y, np.ones(len(t), bool), ref)
     assert m["rise_time_s"] == pytest.approx(tau * math.log(9), abs=2e-3)
     assert m["overshoot_pct"] == pytest.approx(0.0, abs=1e-9)
     assert m["steady_state_error_px"] < 1e-6
@@ -48,3 +51,14 @@ def test_square_metrics_on_perfect_first_order_tracking():
     # to 1.25 s by the end of the run and is left out
     assert sorted(s["t_switch_s"] for s in m["segments"]) == pytest.approx(
         [1.25, 2.5, 3.75, 5.0, 6.25, 7.5], abs=1.5e-3)
+
+
+def test_raw_levels_are_the_reference_s_own():
+    # the metrics cut segments where the runner's reference switches: the same levels on the grid
+    p = SquareWaveParams(center_px=(60.0, 70.0), amplitude_px=(16.0, 8.0), frequency_hz=(0.2, 0.5),
+                         phase_rad=(0.3, math.pi / 2), prefilter_rad_s=0.0)
+    ref = SquareWaveReference(p, 1e-3)
+    t = np.arange(0, 10001) * 1e-3
+    want = np.array([ref.xy(tk) for tk in t])
+    np.testing.assert_array_equal(p.raw_px(t), want)
+    assert len(np.unique(want[:, 0])) == 2 and len(np.unique(want[:, 1])) == 2
