@@ -43,8 +43,9 @@ def run(repeats: int = 5) -> dict[str, float]:
         q0 = model.home()
         tau = model.gravity(q0)
 
-        def steps(n, plant=plant, tau=tau, q0=q0):
-            plant.reset(q0)
+        plant.reset(q0)   # held there by τ = g(q0): the timing sees steps only, not the rebuild
+
+        def steps(n, plant=plant, tau=tau):
             for _ in range(n):
                 plant.step(tau, 10)
         out[f"{name}_plant_us_per_ms"] = _median_us(steps, 500, repeats)

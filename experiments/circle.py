@@ -28,7 +28,6 @@ import numpy as np
 
 import robots
 from robots import FiveBarParams
-from experiments import plots
 from experiments.config import check_common
 from experiments.metrics import circle_metrics
 from vsbase.errors import ParameterError, SingularConfiguration, UnreachablePoint
@@ -200,6 +199,7 @@ class CircleExperiment(Experiment):
     def plots(self, cfg: CircleConfig, setup: Setup, result: RunResult, out_dir: Path) -> list[Path]:
         log = result.log
         p_ref = self._desired_path(cfg, log["t_s"])
+        from experiments import plots  # matplotlib is imported only when figures are drawn
         return [plots.plane_path(log, out_dir, p_ref), plots.joint_errors(log, out_dir, "position"),
                 plots.joint_errors(log, out_dir, "velocity"),
                 plots.torques(log, out_dir, setup.plant.tau_max_Nm)]

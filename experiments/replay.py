@@ -22,7 +22,6 @@ import numpy as np
 
 import robots
 from camera import Tracker, TrackerParams, open_source, track_source, write_features_csv
-from experiments import plots
 from experiments.config import SquareReferenceConfig
 from vsbase.errors import ParameterError, VServoError
 from vsbase.measurement import Measurement
@@ -112,6 +111,7 @@ class ReplayExperiment(Experiment):
         if cfg.controller.robot != "none" and len(table) > 1:
             log = self._open_loop(cfg, table, size, truth)
             log.to_csv(out / "controller_log.csv")
+            from experiments import plots  # matplotlib is imported only when figures are drawn
             files += ["controller_log.csv", plots.torques(log, out, title="Torques the law would command").name]
             n = 3 if cfg.controller.robot == "three_rrr" else 2
             summary["max_abs_torque_Nm"] = [float(np.nanmax(np.abs(log[f"tau{i + 1}"]))) for i in range(n)]

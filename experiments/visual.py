@@ -16,7 +16,6 @@ import numpy as np
 
 import robots
 from robots import FiveBarParams, ThreeRRRParams
-from experiments import plots
 from camera import TrackerParams
 from experiments.config import (CameraConfig, FaultConfig, IBVSConfig, RobotConfig, SquareReferenceConfig,
                                 check_common, check_timing, config_keys)
@@ -223,6 +222,7 @@ class SquareExperiment(Experiment):
 
     def plots(self, cfg: SquareConfig, setup: Setup, result: RunResult, out_dir: Path) -> list[Path]:
         log = result.log
+        from experiments import plots  # matplotlib is imported only when figures are drawn
         return [plots.image_trajectory(log, out_dir), plots.features(log, out_dir),
                 plots.image_error(log, out_dir), plots.torques(log, out_dir, setup.plant.tau_max_Nm)]
 

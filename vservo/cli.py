@@ -63,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run even if the stability certificate refuses the configuration "
                         "(the summary flags the run)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--no-plots", action="store_true", help="leave out the figures (metrics are still computed)")
     p.add_argument("--force", action="store_true",
                    help="replace an earlier run in --out (otherwise such a directory is refused)")
 
@@ -94,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run on a Dask distributed cluster at ADDRESS instead (needs dask[distributed])")
     p.add_argument("--out", metavar="DIR", help="sweep directory (default runs/sweep-<name>-<timestamp>/)")
     p.add_argument("--uncertified", action="store_true", help="run points the certificate refuses")
+    p.add_argument("--no-plots", action="store_true",
+                   help="no figures in the point directories (faster: drawing them costs more than a short run)")
 
     p = sub.add_parser("bench", help="measure speed: real-time factors and per-update costs")
     p.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
@@ -119,7 +122,7 @@ def _cmd_run(args) -> int:
     out = Path(args.out) if args.out else default_out_dir(exp.name)
     clear_previous_run(out, args.force)
     outcome = execute(exp, cfg, out, video=args.video, uncertified=args.uncertified,
-                      progress=False if args.quiet else None)
+                      progress=False if args.quiet else None, plots=not args.no_plots)
     s = outcome.summary
     if outcome.exit_code == EXIT_REFUSED:
         return EXIT_REFUSED
@@ -178,7 +181,8 @@ def _cmd_sweep(args) -> int:
         raise ParameterError(f"--workers = {args.workers} is not allowed: expected an integer >= 1")
     out = Path(args.out) if args.out else default_out_dir(f"sweep-{args.name}")
     rows = sweep(args.name, args.grid, out, sets=args.sets, config_file=args.config,
-                 workers=args.workers, scheduler=args.scheduler, uncertified=args.uncertified)
+                 workers=args.workers, scheduler=args.scheduler, uncertified=args.uncertified,
+                 plots=not args.no_plots)
     failed = [r for r in rows if r.get("exit_code") not in (0, 3)]
     refused = sum(r.get("exit_code") == 3 for r in rows)
     print(f"{len(rows)} points, {len(failed)} failed, {refused} refused by the certificate; "

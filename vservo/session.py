@@ -114,9 +114,12 @@ def _write_config(out: Path, exp: Experiment, cfg: Any) -> None:
 
 
 def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = False,
-            uncertified: bool = False, progress: bool | None = None,
+            uncertified: bool = False, progress: bool | None = None, plots: bool = True,
             echo: Callable[[str], None] = print) -> Outcome:
     """Run ``exp`` with ``cfg`` into ``out_dir`` and return the :class:`Outcome`.
+
+    ``plots = False`` leaves out the figures (the metrics are still computed):
+    for sweeps, where drawing them costs more than a short run.
 
     Exit codes: 0 success, 3 refused by the certificate (unless ``uncertified``),
     4 run-time fault.  Invalid configuration raises ParameterError before any
@@ -184,7 +187,8 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
         files = [] if sink is None else sink.close()
         if result.log.n_rows > 1:
             summary.update(exp.metrics(cfg, setup, result))
-            files += exp.plots(cfg, setup, result, out)
+            if plots:
+                files += exp.plots(cfg, setup, result, out)
         summary["files"] = sorted(str(Path(f).name) for f in files)
     except Exception as exc:  # noqa: BLE001 - the summary records it, then it propagates
         summary.update(status="fault", error=f"{type(exc).__name__} while writing results: {exc}")

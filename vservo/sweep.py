@@ -69,7 +69,7 @@ def expand(grid: list[tuple[str, list[str]]], out_root: Path) -> list[SweepPoint
 
 
 def run_point(name: str, point: SweepPoint, sets: tuple[str, ...], config_file: str | None,
-              uncertified: bool) -> dict[str, Any]:
+              uncertified: bool, plots: bool = True) -> dict[str, Any]:
     """Run one point (in a worker); never raises: the error is in the returned row."""
     from vservo.session import execute
 
@@ -79,7 +79,7 @@ def run_point(name: str, point: SweepPoint, sets: tuple[str, ...], config_file: 
     try:
         exp = registry.get(name)
         cfg = exp.resolve_config(config_file, list(sets) + [f"{k}={v}" for k, v in point.grid])
-        outcome = execute(exp, cfg, point.out_dir, uncertified=uncertified, progress=False,
+        outcome = execute(exp, cfg, point.out_dir, uncertified=uncertified, progress=False, plots=plots,
                           echo=lambda s: None)
         row["exit_code"] = outcome.exit_code
         row.update(_scalars(outcome.summary))
@@ -114,8 +114,9 @@ def _progress(done: int, total: int, t0: float) -> None:
 
 def sweep(name: str, grid_items: Sequence[str], out_root: str | Path, *, sets: Sequence[str] = (),
           config_file: str | None = None, workers: int | None = None, scheduler: str | None = None,
-          uncertified: bool = False) -> list[dict[str, Any]]:
-    """Run the grid and write ``sweep.csv``; returns its rows sorted by point.
+          uncertified: bool = False, plots: bool = True) -> list[dict[str, Any]]:
+    """Run the grid and write ``sweep.csv``; returns its rows sorted by point (``plots = False``:
+    no figures in the point directories).
 
     Every point's configuration is validated before any run starts, so a
     typo in ``--grid`` is refused (ParameterError) without running anything.
@@ -127,7 +128,7 @@ def sweep(name: str, grid_items: Sequence[str], out_root: str | Path, *, sets: S
     for p in points:  # validate up front: invalid values are input errors, not failed points
         exp.resolve_config(config_file, list(sets) + [f"{k}={v}" for k, v in p.grid])
     out.mkdir(parents=True, exist_ok=True)
-    args = [(name, p, tuple(sets), config_file, uncertified) for p in points]
+    args = [(name, p, tuple(sets), config_file, uncertified, plots) for p in points]
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     if scheduler:

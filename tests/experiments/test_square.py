@@ -35,6 +35,16 @@ def test_square_converges_before_each_switch(run_exp):
     assert back["certificate"]["certified"] is True
 
 
+def test_no_plots_leaves_out_the_figures_only(tmp_path):
+    from vservo import cli
+    out = tmp_path / "np"
+    assert cli.main(["run", "square", "--quiet", "--no-plots", "--set", "duration_s=0.3", "--out", str(out)]) == 0
+    files = {p.name for p in out.iterdir()}
+    assert files == {"config.toml", "summary.json", "log.csv", "events.csv"}
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok" and s["files"] == [] and len(s["max_abs_torque_Nm"]) == 3   # metrics still in
+
+
 def test_measured_feature_matches_planar_projection_of_true_position(run_exp):
     # the tracker's centroid against the camera model applied to the plant's true position, at the
     # frames' capture times: sub-pixel (blur over a 1 ms exposure and the 2 ms latency are accounted)

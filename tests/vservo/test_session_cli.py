@@ -172,7 +172,7 @@ def test_sweep_bookkeeping(tmp_path):
     alone = tmp_path / "alone"
     assert cli.main(["run", "stub-point-mass", "--out", str(alone), "--set", "controller.kp=3e-3",
                      "--set", "fail_at_s=-1"]) == 0
-    assert cli.main(["sweep", "stub-point-mass", "--grid", "fail_at_s=-1,0.03", "--workers", "1",
+    assert cli.main(["sweep", "stub-point-mass", "--grid", "fail_at_s=-1,0.03", "--workers", "1", "--no-plots",
                      "--out", str(tmp_path / "sw-cli")]) == 4  # a failed point: exit 4, table written
     assert (tmp_path / "sw-cli" / "sweep.csv").exists()
     point_dir = out / table[2]["dir"]
