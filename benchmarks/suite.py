@@ -5,7 +5,8 @@ shorter runs) and the machine is described in the output.  The real-time
 factor (simulated seconds per wall second) is measured as issue 7 asks: build
 the experiment (``experiment.get(name).build(cfg)``, not timed; reported as
 ``build_s``) and time :func:`vservo.loop.run_loop` only — no plots, no run
-directory.  The per-update figures reuse the package benchmarks
+directory — after one untimed warm-up run of the case (``warmup_s``: numba
+loading its cached kernels and other one-off costs).  The per-update figures reuse the package benchmarks
 (:mod:`benchmarks.bench_robots`, :mod:`benchmarks.bench_control`,
 :mod:`benchmarks.bench_camera`); the accuracy figures repeat the robots tests'
 comparisons of the pymunk plants against the analytic models
@@ -60,6 +61,13 @@ def realtime(name: str, sets=(), duration_s: float = 2.0, repeats: int = 3) -> d
     exp = experiment.get(name)
     cfg = exp.resolve_config(None, [f"duration_s={duration_s:g}", *sets])
     factors, walls, builds = [], [], []
+    # one untimed run first: it pays the one-off costs (numba loading its cached kernels, first
+    # allocations), reported as warmup_s; the repeats measure the steady state
+    setup = exp.build(cfg)
+    t0 = time.perf_counter()
+    run_loop(setup.plant, setup.controller, setup.sensor, setup.options, np.random.default_rng(setup.seed),
+             q0=setup.q0, qd0=setup.qd0)
+    warmup = time.perf_counter() - t0
     for _ in range(repeats):
         t0 = time.perf_counter()
         setup = exp.build(cfg)
@@ -74,6 +82,7 @@ def realtime(name: str, sets=(), duration_s: float = 2.0, repeats: int = 3) -> d
         builds.append(t1 - t0)
     return {"realtime_factor": statistics.median(factors), "us_per_sim_ms": 1e3 / statistics.median(factors),
             "wall_s": statistics.median(walls), "sim_s": duration_s, "build_s": statistics.median(builds),
+            "warmup_s": warmup,
             "repeats": repeats, "sets": list(sets), "all_factors": factors}
 
 
