@@ -28,6 +28,19 @@ TRACK_STATUS = ("valid", "no blob", "several candidates", "blob too small", "blo
 
 # ----------------------------------------------------------------------------- renderer
 @njit(cache=True, nogil=True)
+def _lo(v):  # pragma: no cover - compiled
+    """First pixel index of a range starting at ``v`` [px], >= 0 (clamped before the integer cast,
+    so that a far-away point cannot overflow it)."""
+    return int(math.floor(min(max(v, 0.0), 1e9)))
+
+
+@njit(cache=True, nogil=True)
+def _hi(v, n):  # pragma: no cover - compiled
+    """End (exclusive) of a pixel range ending at ``v`` [px], <= ``n``."""
+    return min(int(math.ceil(min(max(v, -1.0), float(n)))) + 1, n)
+
+
+@njit(cache=True, nogil=True)
 def render_grey(img, background, segments, samples, marker_grey):  # pragma: no cover - compiled
     """Draw a frame into ``img`` (H, W) uint8, filled with ``background`` first.
 
@@ -63,9 +76,9 @@ def render_grey(img, background, segments, samples, marker_grey):  # pragma: no 
             m0, m1, M, N = min(ax, bx), max(ax, bx), W, H
             slope = 0.0 if dx == 0.0 else dy / dx
             band = rho + 1e-6 if dx == 0.0 else rho * math.sqrt(L2) / abs(dx) + 1e-6
-        for a in range(max(int(math.floor(m0 - rho)), 0), min(int(math.ceil(m1 + rho)) + 1, M)):
+        for a in range(_lo(m0 - rho), _hi(m1 + rho, M)):
             c0 = (ax + slope * (a - ay)) if steep else (ay + slope * (a - ax))
-            for b in range(max(int(math.floor(c0 - band)), 0), min(int(math.ceil(c0 + band)) + 1, N)):
+            for b in range(_lo(c0 - band), _hi(c0 + band, N)):
                 x, y = (b, a) if steep else (a, b)
                 px, py = x - ax, y - ay
                 s = (px * dx + py * dy) * inv_L2
@@ -93,10 +106,8 @@ def render_grey(img, background, segments, samples, marker_grey):  # pragma: no 
         vmax = max(vmax, samples[i, 1])
         rmax = max(rmax, samples[i, 2])
     R = rmax + 1.0
-    x0 = max(int(math.floor(umin - R)), 0)
-    x1 = min(int(math.ceil(umax + R)) + 1, W)
-    y0 = max(int(math.floor(vmin - R)), 0)
-    y1 = min(int(math.ceil(vmax + R)) + 1, H)
+    x0, x1 = _lo(umin - R), _hi(umax + R, W)
+    y0, y1 = _lo(vmin - R), _hi(vmax + R, H)
     inv_k = 1.0 / k
     for y in range(y0, y1):
         for x in range(x0, x1):

@@ -19,14 +19,15 @@ sampled positions of the exposure.  The pixel is blended
 Links (width ``link_width_px``) and the target cross (width 1 px) are
 capsules with the same kind of coverage, ``clip(w/2 + ½ − d, 0, 1)`` with
 ``d`` the distance to the segment, blended in order before the marker, at grey
-levels (default 48) below the tracker's default weight floor (half-way between the background estimate and
-the threshold 128, ≈ 72), so they create no candidate blob and add no weight to
-the centroid.  Noise: additive Gaussian ``σ`` [grey levels], then optional
-salt-and-pepper (a fraction of pixels set to 0 or 255), both from the
-generator given to :meth:`Renderer.reset` (seeded runs are reproducible).
+levels (default 48) below the tracker's default weight floor (half-way between
+the background estimate and the threshold 128, ≈ 72), so they create no
+candidate blob and add no weight to the centroid.  Noise: additive Gaussian
+``σ`` [grey levels], then optional salt-and-pepper (a fraction of pixels set to
+0 or 255), both from the generator given to :meth:`Renderer.reset` (seeded runs
+are reproducible).
 
-The pixel loops are compiled kernels (:func:`camera.kernels.render_grey`,
-about 7 µs for the square's frame with 3 blur samples and 6 links).  The
+The pixel loops are compiled kernels (:mod:`camera.kernels`; a ``square``
+frame with 3 blur samples and 6 links takes about 8 µs, the call included).  The
 returned frame is an internal buffer reused by the next call (no
 allocation per frame): copy it if you keep it.
 """

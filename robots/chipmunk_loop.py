@@ -1,17 +1,22 @@
-"""The substep loop compiled (numba), calling pymunk's Chipmunk functions directly.
+"""The plants' hot loops compiled (numba), calling pymunk's Chipmunk functions directly.
 
 A plant's held torque must be re-applied before every substep (Chipmunk clears
 ``body.torque`` in each ``cpSpaceStep``), so a simulated millisecond is ten
 ``cpSpaceStep`` calls and twenty or thirty ``cpBodySetTorque`` calls.  From
 Python each call costs ≈ 0.2 µs besides its work; :func:`substeps` makes them
-from compiled code instead.
+from compiled code instead and reads the state the runner needs next (joint
+angles and rates, the end-effector point).  :func:`segments` (the links the
+camera draws) and :func:`pivot_gap` (the loop-closure check) read body poses
+the same way.
 
 The C functions are reached through their addresses in pymunk's cffi module,
-passed to the kernel as integers and called through a typed function pointer
-(:func:`_call_void_ptr_f64`), so that the compiled loop holds no
+passed to the kernels as integers and called through typed function pointers
+(:func:`_call_void_ptr_f64` ...), so that the compiled code holds no
 process-specific constant and is cached on disk like any other kernel.
-Everything here is optional: :data:`AVAILABLE` is False when numba or the
-expected pymunk internals are missing, and the plants then loop in Python.
+``cpVect`` results (two doubles returned by value) rely on the 64-bit Unix C
+ABI, which :func:`poses_work` checks once at run time.  Everything here is
+optional: when numba, the expected pymunk internals or that check fail, the
+plants use pymunk's public API (the same trajectory: ``tests/robots``).
 """
 
 from __future__ import annotations

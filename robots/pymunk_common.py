@@ -202,6 +202,7 @@ class PymunkPlant:
     def close(self) -> None:
         """Release the pymunk space (the plant cannot step until the next :meth:`reset`)."""
         self._cbodies = ()
+        self._after_step = None
         self._teardown()
 
     def __del__(self) -> None:

@@ -188,3 +188,17 @@ def test_render_plane_draws_what_render_grey_draws_of_the_projected_points():
         np.testing.assert_allclose(uv_a, ren.last_marker_uv_px, rtol=0, atol=1e-9)
         np.testing.assert_allclose(uv_a, cam.project(P).mean(axis=0), rtol=0, atol=1e-9)
     assert differing <= 20          # projections may differ in the last bit: ties of the rounding only
+
+
+def test_far_away_points_neither_overflow_nor_write_outside_the_frame():
+    # a tilted camera maps points near its horizon to huge pixel coordinates; the kernels clamp
+    # before their integer casts, and never write beyond the frame (a guard row/column shows it)
+    buf = np.full((22, 34), 7, np.uint8)
+    img = buf[1:-1, 1:-1]
+    huge = 1e30
+    segs = np.array([(-huge, 5.0, huge, 6.0, 200.0, 1.0), (3.0, -huge, 4.0, huge, 200.0, 1.0),
+                     (10.0, 10.0, huge, huge, 200.0, 1.0), (31.7, 19.6, 31.9, 19.9, 200.0, 2.0)])
+    samples = np.array([(huge, huge, 3.0), (31.8, 19.8, 4.0), (-huge, 2.0, 5.0), (26.7, 14.7, 4.0)])
+    render_grey(img, 16, segs, samples, 240.0)
+    assert (buf[0] == 7).all() and (buf[-1] == 7).all() and (buf[:, 0] == 7).all() and (buf[:, -1] == 7).all()
+    assert img[5, 15] > 16 and img[15, 3] > 16 and img[19, 31] > 16      # the lines and the disc were drawn
