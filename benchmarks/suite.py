@@ -53,6 +53,23 @@ def machine() -> dict:
             "opencv": cv2.__version__, "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE")}
 
 
+# ----------------------------------------------------------------------------- machine speed
+def reference_loop_ms() -> float:
+    """Wall time [ms] of a fixed pure-Python loop (300,000 ``math.sin`` additions).
+
+    A shared machine's speed drifts from minute to minute (on the 2-core
+    reference machine this loop takes about 19 ms when it is quiet and up to
+    about 32 ms when it is not); the suite times it before each real-time case,
+    so that a slow figure can be told from a slow moment.
+    """
+    import math
+    t0 = time.perf_counter()
+    acc = 0.0
+    for i in range(300_000):
+        acc += math.sin(i * 1e-3)
+    return (time.perf_counter() - t0) * 1e3
+
+
 # ----------------------------------------------------------------------------- real time
 def realtime(name: str, sets=(), duration_s: float = 2.0, repeats: int = 3) -> dict:
     """Median real-time factor of ``run_loop`` for the experiment ``name`` with ``--set`` items."""
@@ -231,8 +248,12 @@ def run(quick: bool = False, size: str | None = None) -> dict:
     size = size or ("quick" if quick else "full")
     z = SIZES[size]
     out: dict = {"machine": machine(), "quick": size != "full", "size": size}
+    ref = []
     for key, name, sets in REALTIME_CASES:
+        ref.append(reference_loop_ms())
         out[key] = realtime(name, sets, duration_s=z["run_s"], repeats=z["repeats"])
+        out[key]["reference_loop_ms"] = ref[-1]
+    out["machine"]["reference_loop_ms"] = {"min": min(ref), "max": max(ref)}
     out["per_update"] = per_update(z)
     out["tracker"] = tracker_throughput(z["video_frames"], z["video_repeats"])
     out["accuracy"] = accuracy(z["swing_s"])
@@ -280,6 +301,10 @@ def format_table(r: dict) -> str:
     body = rows(r)
     w = max(len(a) for a, _, _ in body)
     v = max(len(b) for _, b, _ in body)
+    rl = m.get("reference_loop_ms")
+    if rl:
+        head += (f"\nmachine speed: the reference loop took {rl['min']:.0f}–{rl['max']:.0f} ms before the real-time "
+                 "cases (about 19 ms on the quiet reference machine; slower means a busy moment)")
     lines = [head, f"{'quantity':<{w}}  {'measured':>{v}}  target"]
     lines += [f"{a:<{w}}  {b:>{v}}  {c}" for a, b, c in body]
     s = r["accuracy"]["settings"]
