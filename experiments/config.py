@@ -178,6 +178,9 @@ class CameraConfig:
     tracker_median_px : int
         Median filter (0, 3 or 5 px) in the tracker before thresholding: 3 lets it
         see through salt-and-pepper noise (``faults.salt_pepper``).
+    tracker_backend : {"compiled", "opencv"}
+        Who labels the blobs and takes the centroid (:class:`camera.TrackerParams`):
+        the compiled kernel, or OpenCV (the same results, 25 instead of 6 µs a frame).
     """
 
     fps: float = 500.0
@@ -196,6 +199,7 @@ class CameraConfig:
     blur_samples: int = 3
     draw_links: bool = True
     tracker_median_px: int = 0
+    tracker_backend: str = "compiled"
 
     def __post_init__(self) -> None:
         check_range("camera.fps", self.fps, 0.0, 1e5, lo_open=True)
@@ -215,6 +219,7 @@ class CameraConfig:
         check_range("camera.noise_std", self.noise_std, 0.0, 100.0)
         check_int("camera.blur_samples", self.blur_samples, 1, 64)
         check_choice("camera.tracker_median_px", self.tracker_median_px, (0, 3, 5))
+        check_choice("camera.tracker_backend", self.tracker_backend, ("compiled", "opencv"))
 
     @property
     def latency_s(self) -> float:

@@ -1,10 +1,10 @@
 """The compiled kernels against plain numpy/OpenCV oracles of the same arithmetic.
 
-``track_region`` must give the verdicts of the OpenCV pipeline it replaced
+``track_region`` must give the verdicts of the tracker's OpenCV backend
 (threshold, ``cv2.connectedComponentsWithStats``, ``cv2.moments`` on the
-floored grey weights): same status, area and candidate counts, and the same
-centroid to 1e-9 px (both sum integer weights exactly; only the order of
-floating-point additions may differ).  ``render_grey`` must match the
+floored grey weights): same status, area, candidate counts and areas, and the
+same centroid and background to 1e-9 px (both sum integer weights exactly; only
+the order of floating-point additions may differ).  ``render_grey`` must match the
 brute-force formula evaluated on every pixel (no pixel missed by its band
 walk): at most one grey level apart (rounding of ties), and exactly equal on
 all but a few pixels.
@@ -14,54 +14,22 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 import pytest
 
 from camera.kernels import TRACK_STATUS, VALID, render_grey, track_region
+from camera.tracker import _track_region_opencv
 
 
-# ----------------------------------------------------------------------------- tracker oracle
-def _oracle(region, x0, y0, x1, y1, W, H, roi, T, *, speck=2, min_area=4.0, max_area=5000.0, pad=2,
-            reject_border=True, grey=True, floor=None):
-    """The OpenCV pipeline: (status name, u, v, area, n_specks, n_candidates, bg)."""
-    _, binary = cv2.threshold(region, T, 255, cv2.THRESH_BINARY)
-    n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8, ltype=cv2.CV_16U)
-    areas = stats[1:, cv2.CC_STAT_AREA]
-    cand = np.flatnonzero(areas > speck)
-    n_specks, n_cand = (n - 1) - cand.size, cand.size
-    bg = cv2.mean(region, mask=cv2.bitwise_not(binary))[0]
-    nan = math.nan
-    if n_cand == 0:
-        return ("no blob", nan, nan, 0, n_specks, n_cand)
-    if n_cand > 1:
-        return ("several candidates", nan, nan, 0, n_specks, n_cand)
-    i = int(cand[0]) + 1
-    bx, by, bw, bh, area = stats[i].tolist()
-    res = (nan, nan, area, n_specks, n_cand)
-    rh, rw = region.shape
-    if area < min_area:
-        return ("blob too small", *res)
-    if area > max_area:
-        return ("blob too large", *res)
-    if roi and ((bx == 0 and x0 > 0) or (by == 0 and y0 > 0) or (bx + bw == rw and x1 < W)
-                or (by + bh == rh and y1 < H)):
-        return ("blob touches the ROI border", *res)
-    if reject_border and (bx + x0 == 0 or by + y0 == 0 or bx + bw + x0 == W or by + bh + y0 == H):
-        return ("blob touches the image border", *res)
-    if not grey:
-        return ("valid", cents[i, 0] + x0, cents[i, 1] + y0, area, n_specks, n_cand)
-    f = floor if floor is not None else 0.5 * (bg + T)
-    lut = np.clip(np.arange(256) - min(max(int(round(f)), 0), 255), 0, 255).astype(np.uint8)
-    px0, py0 = max(bx - pad, 0), max(by - pad, 0)
-    px1, py1 = min(bx + bw + pad, rw), min(by + bh + pad, rh)
-    w = cv2.LUT(region[py0:py1, px0:px1], lut)
-    lab = labels[py0:py1, px0:px1]
-    w[(lab != 0) & (lab != i)] = 0
-    m = cv2.moments(w)
-    if m["m00"] <= 0.0:
-        return ("no marker pixels", *res)
-    return ("valid", m["m10"] / m["m00"] + px0 + x0, m["m01"] / m["m00"] + py0 + y0, area, n_specks, n_cand)
+# ----------------------------------------------------------------------------- tracker
+def _run(verdict, region, x0, y0, x1, y1, W, H, roi, T, *, speck=2, min_area=4.0, max_area=5000.0, pad=2,
+         reject_border=True, grey=True, floor=None):
+    setup = np.array([reject_border, pad, speck, grey], np.int64)
+    crit = np.array([min_area, max_area, -1.0 if floor is None else floor])
+    cand = np.zeros(8, np.int64)
+    status, u, v, area, n_specks, n_cand, bg = verdict(region, x0, y0, x1, y1, W, H, roi, T, -1.0, setup, crit,
+                                                       cand)
+    return TRACK_STATUS[status], u, v, area, n_specks, n_cand, bg, sorted(cand[:min(n_cand, 8)].tolist())
 
 
 def _scene(rng, size=48):
@@ -76,17 +44,8 @@ def _scene(rng, size=48):
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
-def _kernel(region, x0, y0, x1, y1, W, H, roi, T, *, speck=2, min_area=4.0, max_area=5000.0, pad=2,
-            reject_border=True, grey=True, floor=None):
-    setup = np.array([reject_border, pad, speck, grey], np.int64)
-    crit = np.array([min_area, max_area, -1.0 if floor is None else floor])
-    status, u, v, area, n_specks, n_cand, _ = track_region(region, x0, y0, x1, y1, W, H, roi, T, -1.0,
-                                                           setup, crit, np.empty(8, np.int64))
-    return TRACK_STATUS[status], u, v, area, n_specks, n_cand
-
-
 @pytest.mark.parametrize("grey", [True, False])
-def test_track_region_matches_the_opencv_pipeline(grey):
+def test_track_region_matches_the_opencv_backend(grey):
     rng = np.random.default_rng(11)
     seen = set()
     for _ in range(600):
@@ -101,11 +60,12 @@ def test_track_region_matches_the_opencv_pipeline(grey):
         region = frame[y0:y1, x0:x1]
         kw = dict(grey=grey, floor=None if rng.random() < 0.7 else float(rng.integers(20, 120)),
                   speck=int(rng.integers(0, 4)), T=int(rng.integers(60, 200)))
-        want = _oracle(region, x0, y0, x1, y1, W, H, roi, **kw)
-        got = _kernel(region, x0, y0, x1, y1, W, H, roi, **kw)
-        assert got[0] == want[0] and got[3:] == want[3:], (got, want)
+        want = _run(_track_region_opencv, region, x0, y0, x1, y1, W, H, roi, **kw)
+        got = _run(track_region, region, x0, y0, x1, y1, W, H, roi, **kw)
+        assert got[0] == want[0] and got[3:6] == want[3:6] and got[7] == want[7], (got, want)
         if got[0] == "valid":
             assert abs(got[1] - want[1]) <= 1e-9 and abs(got[2] - want[2]) <= 1e-9, (got, want)
+            assert got[6] == pytest.approx(want[6], abs=1e-9)            # the background estimate
         seen.add(got[0])
     # the random scenes reach every verdict that does not need special settings
     assert {"valid", "no blob", "several candidates", "blob too small", "blob touches the ROI border",
@@ -202,3 +162,29 @@ def test_far_away_points_neither_overflow_nor_write_outside_the_frame():
     render_grey(img, 16, segs, samples, 240.0)
     assert (buf[0] == 7).all() and (buf[-1] == 7).all() and (buf[:, 0] == 7).all() and (buf[:, -1] == 7).all()
     assert img[5, 15] > 16 and img[15, 3] > 16 and img[19, 31] > 16      # the lines and the disc were drawn
+
+
+@pytest.mark.parametrize("params", [{}, {"median_px": 3}, {"polarity": "dark", "threshold": 120},
+                                    {"threshold_mode": "otsu"}, {"weighting": "binary"}])
+def test_the_two_tracker_backends_agree_on_a_rendered_sequence(params):
+    from camera import PinholeCamera, Renderer, RenderStyle, Tracker, TrackerParams
+    cam = PinholeCamera.looking_down((0.0, 0.0), height_m=0.5, scale_px_per_m=1800.0)
+    dark = params.get("polarity") == "dark"
+    ren = Renderer(cam, RenderStyle(noise_sigma=3.0, background=220 if dark else 16, marker=20 if dark else 240,
+                                    links=200 if dark else 48, target=200 if dark else 48))
+    ren.reset(np.random.default_rng(1))
+    a, b = Tracker(TrackerParams(**params)), Tracker(TrackerParams(backend="opencv", **params))
+    rng = np.random.default_rng(2)
+    p = np.zeros(2)
+    searches = set()
+    n_valid = 0
+    for k in range(150):
+        p = p + rng.normal(0.0, 1e-3, 2) if k % 40 else rng.uniform(-0.03, 0.03, 2)   # jumps: full searches
+        frame = ren.render(p[None], links_W=np.array([[[-0.05, 0.03], p]]))
+        ra, rb = a.track(frame), b.track(frame)
+        assert (ra.valid, ra.reason, ra.area_px, ra.search, ra.threshold) == \
+               (rb.valid, rb.reason, rb.area_px, rb.search, rb.threshold)
+        np.testing.assert_allclose(ra.uv_px, rb.uv_px, rtol=0, atol=1e-9)
+        n_valid += ra.valid
+        searches.add(ra.search)
+    assert n_valid >= 140 and searches == {"roi", "full"}
