@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["render_grey", "render_plane", "track_region", "TRACK_STATUS"]
+__all__ = ["render_grey", "render_plane", "blob_verdict", "track_region", "TRACK_STATUS"]
 
 #: status codes of :func:`track_region`
 VALID, NO_BLOB, SEVERAL, TOO_SMALL, TOO_LARGE, ROI_BORDER, IMAGE_BORDER, NO_PIXELS = range(8)
@@ -196,6 +196,28 @@ def _join(parent, a, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
+def blob_verdict(n_cand, a, bx, by, bw, bh, w, h, x0, y0, x1, y1, W, H, roi, reject_border, crit):  # pragma: no cover
+    """The checks of a search (:data:`TRACK_STATUS` index): one candidate, a plausible area
+    ``crit[0] <= a <= crit[1]`` [px²], its box ``(bx, by, bw, bh)`` (in the (w, h) window
+    ``[x0, x1) × [y0, y1)`` of a (W, H) frame) clear of the window's inner border (``roi``)
+    and of the frame's border (``reject_border``)."""
+    if n_cand == 0:
+        return NO_BLOB
+    if n_cand > 1:
+        return SEVERAL
+    if a < crit[0]:
+        return TOO_SMALL
+    if a > crit[1]:
+        return TOO_LARGE
+    if roi and ((bx == 0 and x0 > 0) or (by == 0 and y0 > 0) or (bx + bw == w and x1 < W)
+                or (by + bh == h and y1 < H)):
+        return ROI_BORDER
+    if reject_border and (bx + x0 == 0 or by + y0 == 0 or bx + bw + x0 == W or by + bh + y0 == H):
+        return IMAGE_BORDER
+    return VALID
+
+
+@njit(cache=True, nogil=True)
 def track_region(region, x0, y0, x1, y1, W, H, roi, T, bg, setup, crit, cand_areas):  # pragma: no cover
     """Threshold, 8-connected components, validity checks and grey-weighted centroid of ``region``.
 
@@ -287,22 +309,12 @@ def track_region(region, x0, y0, x1, y1, W, H, roi, T, bg, setup, crit, cand_are
             n_cand += 1
             chosen = i
     n_specks = nc - n_cand
-    if n_cand == 0:
-        return NO_BLOB, nan, nan, 0, n_specks, n_cand, bg
-    if n_cand > 1:
-        return SEVERAL, nan, nan, 0, n_specks, n_cand, bg
     i = chosen
-    a = area[i]
-    if a < crit[0]:
-        return TOO_SMALL, nan, nan, a, n_specks, n_cand, bg
-    if a > crit[1]:
-        return TOO_LARGE, nan, nan, a, n_specks, n_cand, bg
+    a = area[i] if n_cand == 1 else 0
     bx, by, bw, bh = bx0[i], by0[i], bx1[i] - bx0[i] + 1, by1[i] - by0[i] + 1
-    if roi and ((bx == 0 and x0 > 0) or (by == 0 and y0 > 0) or (bx + bw == w and x1 < W)
-                or (by + bh == h and y1 < H)):
-        return ROI_BORDER, nan, nan, a, n_specks, n_cand, bg
-    if reject_border and (bx + x0 == 0 or by + y0 == 0 or bx + bw + x0 == W or by + bh + y0 == H):
-        return IMAGE_BORDER, nan, nan, a, n_specks, n_cand, bg
+    status = blob_verdict(n_cand, a, bx, by, bw, bh, w, h, x0, y0, x1, y1, W, H, roi, reject_border, crit)
+    if status != VALID:
+        return status, nan, nan, a, n_specks, n_cand, bg
     if not grey:
         return VALID, sx[i] / a + x0, sy[i] / a + y0, a, n_specks, n_cand, bg
     floor = crit[2]

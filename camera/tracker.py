@@ -48,8 +48,8 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from camera.kernels import IMAGE_BORDER, NO_BLOB, NO_PIXELS, ROI_BORDER, SEVERAL, TOO_LARGE, TOO_SMALL, VALID, \
-    track_region
+from camera.kernels import (IMAGE_BORDER, NO_BLOB, NO_PIXELS, ROI_BORDER, SEVERAL, TOO_LARGE, TOO_SMALL, VALID,
+                            blob_verdict, track_region)
 from vsbase.errors import ParameterError
 from vsbase.measurement import Measurement
 from vsbase.params import check_choice, check_int, check_nonnegative, check_positive
@@ -295,22 +295,13 @@ def _track_region_opencv(region, x0, y0, x1, y1, W, H, roi, T, bg, setup, crit, 
     n_specks, n_cand = (n - 1) - cand.size, cand.size
     k = min(n_cand, cand_areas.size)
     cand_areas[:k] = areas[cand[:k]]
-    if n_cand == 0:
-        return NO_BLOB, nan, nan, 0, n_specks, n_cand, bg
-    if n_cand > 1:
-        return SEVERAL, nan, nan, 0, n_specks, n_cand, bg
-    i = int(cand[0]) + 1
+    i = int(cand[0]) + 1 if n_cand == 1 else 0
     bx, by, bw, bh, a = stats[i].tolist()
-    if a < crit[0]:
-        return TOO_SMALL, nan, nan, a, n_specks, n_cand, bg
-    if a > crit[1]:
-        return TOO_LARGE, nan, nan, a, n_specks, n_cand, bg
+    a = a if n_cand == 1 else 0
     h, w = region.shape
-    if roi and ((bx == 0 and x0 > 0) or (by == 0 and y0 > 0) or (bx + bw == w and x1 < W)
-                or (by + bh == h and y1 < H)):
-        return ROI_BORDER, nan, nan, a, n_specks, n_cand, bg
-    if reject_border and (bx + x0 == 0 or by + y0 == 0 or bx + bw + x0 == W or by + bh + y0 == H):
-        return IMAGE_BORDER, nan, nan, a, n_specks, n_cand, bg
+    status = blob_verdict(n_cand, a, bx, by, bw, bh, w, h, x0, y0, x1, y1, W, H, roi, bool(reject_border), crit)
+    if status != VALID:
+        return status, nan, nan, a, n_specks, n_cand, bg
     if not grey:
         return VALID, float(cents[i, 0]) + x0, float(cents[i, 1]) + y0, a, n_specks, n_cand, bg
     floor = float(crit[2])
