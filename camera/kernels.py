@@ -41,6 +41,66 @@ def _hi(v, n):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
+def _blend(img, y, x, grey, rho, d):  # pragma: no cover - compiled
+    """``I ← I + (grey − I)·c`` with the coverage ``c = clip(rho − d, 0, 1)`` (nothing when ``d >= rho``)."""
+    if d < rho:
+        c = rho - d
+        c = 1.0 if c > 1.0 else c
+        I = float(img[y, x])
+        img[y, x] = int(I + (grey - I) * c + 0.5)
+
+
+@njit(cache=True, nogil=True)
+def _capsule(img, ax, ay, bx, by, grey, rho):  # pragma: no cover - compiled
+    """The segment ``a–b`` [px] as a capsule: coverage zero at the distance ``rho`` [px] from it.
+
+    Walks the major axis; on each of its lines only a band around the segment's line can be
+    covered, ``|minor − line(major)| < rho / cos(angle to the major axis)`` (also near the caps,
+    whose points are at least as far from the end point as from the line).  Beside the segment
+    (``0 <= s <= 1`` along it) the distance is that to the line, ``|cross|/L``, with ``s`` and
+    ``cross`` linear along the minor axis; beyond an end it is the distance to that end.
+    """
+    H, W = img.shape
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    rho2 = rho * rho
+    if L2 == 0.0:   # a point: a disc
+        for y in range(_lo(ay - rho), _hi(ay + rho, H)):
+            for x in range(_lo(ax - rho), _hi(ax + rho, W)):
+                d2 = (x - ax) ** 2 + (y - ay) ** 2
+                _blend(img, y, x, grey, rho, math.sqrt(d2) if d2 < rho2 else rho)
+        return
+    inv_L2 = 1.0 / L2
+    inv_L = math.sqrt(inv_L2)
+    steep = abs(dy) > abs(dx)
+    # the roles of (x, y): major coordinate m, minor coordinate n
+    am, an, dm, dn = (ay, ax, dy, dx) if steep else (ax, ay, dx, dy)
+    M, N = (H, W) if steep else (W, H)
+    slope = dn / dm
+    band = rho * math.sqrt(L2) / abs(dm) + 1e-6
+    # |cross| = |(x−ax)·dy − (y−ay)·dx| = |(m−am)·dn − (n−an)·dm| in either role
+    for m in range(_lo(min(am, am + dm) - rho), _hi(max(am, am + dm) + rho, M)):
+        pm = m - am
+        c0 = an + slope * pm
+        s0 = (pm * dm - an * dn) * inv_L2   # s = ((m−am)·dm + (n−an)·dn)/L² = s0 + n·ds
+        ds = dn * inv_L2
+        k0 = pm * dn + an * dm              # cross/sgn = k0 − n·dm
+        for n in range(_lo(c0 - band), _hi(c0 + band, N)):
+            s = s0 + n * ds
+            if 0.0 <= s <= 1.0:             # beside the segment: the distance to the line
+                d = abs(k0 - n * dm) * inv_L
+            else:                           # beyond an end: the distance to it
+                e = 0.0 if s < 0.0 else 1.0
+                em, en = pm - e * dm, (n - an) - e * dn
+                d2 = em * em + en * en
+                d = math.sqrt(d2) if d2 < rho2 else rho
+            if steep:
+                _blend(img, m, n, grey, rho, d)
+            else:
+                _blend(img, n, m, grey, rho, d)
+
+
+@njit(cache=True, nogil=True)
 def render_grey(img, background, segments, samples, marker_grey):  # pragma: no cover - compiled
     """Draw a frame into ``img`` (H, W) uint8, filled with ``background`` first.
 
@@ -56,44 +116,8 @@ def render_grey(img, background, segments, samples, marker_grey):  # pragma: no 
     img[:, :] = background
     for j in range(segments.shape[0]):
         ax, ay, bx, by = segments[j, 0], segments[j, 1], segments[j, 2], segments[j, 3]
-        if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(bx) and math.isfinite(by)):
-            continue
-        grey, rho = segments[j, 4], segments[j, 5] + 0.5      # coverage is zero beyond rho
-        rho2 = rho * rho
-        dx, dy = bx - ax, by - ay
-        L2 = dx * dx + dy * dy
-        inv_L2 = 0.0 if L2 == 0.0 else 1.0 / L2
-        inv_L = math.sqrt(inv_L2)
-        steep = abs(dy) > abs(dx)
-        # walk the major axis; on it only a band around the line can be covered:
-        # |minor - line(major)| < rho / cos(angle to the major axis) (also near the caps, whose
-        # points are at least as far from the end point as from the line)
-        if steep:
-            m0, m1, M, N = min(ay, by), max(ay, by), H, W
-            slope = dx / dy
-            band = rho * math.sqrt(L2) / abs(dy) + 1e-6
-        else:
-            m0, m1, M, N = min(ax, bx), max(ax, bx), W, H
-            slope = 0.0 if dx == 0.0 else dy / dx
-            band = rho + 1e-6 if dx == 0.0 else rho * math.sqrt(L2) / abs(dx) + 1e-6
-        for a in range(_lo(m0 - rho), _hi(m1 + rho, M)):
-            c0 = (ax + slope * (a - ay)) if steep else (ay + slope * (a - ax))
-            for b in range(_lo(c0 - band), _hi(c0 + band, N)):
-                x, y = (b, a) if steep else (a, b)
-                px, py = x - ax, y - ay
-                s = (px * dx + py * dy) * inv_L2
-                if 0.0 <= s <= 1.0 and L2 > 0.0:      # beside the segment: the distance to the line
-                    d = abs(px * dy - py * dx) * inv_L
-                else:                                 # beyond an end: the distance to it
-                    s = 0.0 if s < 0.0 else 1.0
-                    ex, ey = px - s * dx, py - s * dy
-                    d2 = ex * ex + ey * ey
-                    d = math.sqrt(d2) if d2 < rho2 else rho
-                if d < rho:
-                    c = rho - d
-                    c = 1.0 if c > 1.0 else c
-                    I = float(img[y, x])
-                    img[y, x] = int(I + (grey - I) * c + 0.5)
+        if math.isfinite(ax) and math.isfinite(ay) and math.isfinite(bx) and math.isfinite(by):
+            _capsule(img, ax, ay, bx, by, segments[j, 4], segments[j, 5] + 0.5)
     k = samples.shape[0]
     if k == 0:
         return
