@@ -198,6 +198,7 @@ class PymunkPlant:
         if space.bodies:
             space.remove(*space.bodies)
         self._space = None
+        self._plain = False
 
     def close(self) -> None:
         """Release the pymunk space (the plant cannot step until the next :meth:`reset`)."""
@@ -242,6 +243,7 @@ class PymunkPlant:
                                 np.array([aa for _, aa, _, _ in P], dtype=float).reshape(-1, 2),
                                 np.array([chipmunk_loop.pointer(b._body) for _, _, b, _ in P], dtype=np.uint64),
                                 np.array([ab for _, _, _, ab in P], dtype=float).reshape(-1, 2))
+        self._update_plain()
 
     def link_segments(self) -> np.ndarray:
         """Current end points of the links [m], shape (n, 2, 2) (the order: see the subclass)."""
@@ -259,6 +261,12 @@ class PymunkPlant:
             raise ParameterError(f"disturbance f_W = {f_W!r} is not allowed: expected 2 finite numbers [N]")
         self._fx, self._fy = float(a[0]), float(a[1])
         self._disturbed = self._fx != 0.0 or self._fy != 0.0
+        self._update_plain()
+
+    def _update_plain(self) -> None:
+        """``_plain``: the compiled substep loop applies (a live space, no friction, no disturbance)."""
+        self._plain = (getattr(self, "_compiled", False) and getattr(self, "_space", None) is not None
+                       and not (self._friction or self._disturbed))
 
     @property
     def disturbance_N(self) -> np.ndarray:
@@ -278,9 +286,8 @@ class PymunkPlant:
         SimulationDiverged
             The state became non-finite.
         """
-        if (self._compiled and type(tau_Nm) is np.ndarray and tau_Nm.dtype is _F64 and type(n_substeps) is int
-                and tau_Nm.shape == self._tau_shape and n_substeps >= 1 and self._space is not None
-                and not (self._friction or self._disturbed)):
+        if (self._plain and type(tau_Nm) is np.ndarray and tau_Nm.dtype is _F64 and type(n_substeps) is int
+                and tau_Nm.shape == self._tau_shape and n_substeps >= 1):
             # the runner's call: the compiled loop checks, clips and steps (a refused torque falls through)
             buf = self._state_buf
             if chipmunk_loop.substeps(chipmunk_loop.ADDRESSES, self._pspace, self._pbodies, tau_Nm, self._tau_clip,

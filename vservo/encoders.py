@@ -56,12 +56,12 @@ class EncoderReader:
         The same arithmetic as :func:`quantize` and the array difference, on plain
         floats (a control tick has 2–3 joints: numpy would cost more than the math).
         """
-        ql = q_true.tolist() if type(q_true) is np.ndarray else list(q_true)
+        ql = q_true if type(q_true) is list else (q_true.tolist() if type(q_true) is np.ndarray else list(q_true))
         res = self._res
         if len(ql) != len(res) or (self.velocity == "difference" and self._lastl is not None
                                    and len(ql) != len(self._lastl)):
             return self._read_array(np.asarray(q_true, dtype=float), qd_true)
-        # _round_count inlined: k·r, or a zero with the sign of v when k = 0
+        # np.round(v / r) * r on floats: k·r (round half to even), or a zero with the sign of v when k = 0
         q = [(round(v / r) * r or math.copysign(0.0, v) * r) if r > 0.0 else float(v) for v, r in zip(ql, res)]
         if self.velocity == "true" or self._lastl is None:
             qd = np.array(qd_true, dtype=float)  # first tick: the initial rate is known
@@ -81,9 +81,3 @@ class EncoderReader:
         self._last = q
         self._lastl = q.tolist() if q.ndim == 1 else None
         return q, qd
-
-
-def _round_count(v: float, r: float) -> float:
-    """``np.round(v / r) * r`` on floats (round half to even; the sign of a zero kept)."""
-    k = round(v / r)
-    return k * r if k else math.copysign(0.0, v / r) * r

@@ -91,6 +91,7 @@ class RunResult:
 
 
 FrameSink = Callable[[Measurement, np.ndarray], None]
+_F64 = np.dtype(np.float64)
 
 
 def log_columns(n: int, controller: Controller, with_camera: bool) -> list[str]:
@@ -314,7 +315,8 @@ class _Control:
 
     def _saturate(self, tau_cmd, t: float) -> tuple[list, bool]:
         """Clip the commanded torques to the actuator limits; sets ``self.tau``."""
-        tau_cmd = np.asarray(tau_cmd, dtype=float)
+        if type(tau_cmd) is not np.ndarray or tau_cmd.dtype is not _F64:
+            tau_cmd = np.asarray(tau_cmd, dtype=float)
         if tau_cmd.shape != (self.n,):   # general (broadcasting) path
             if not np.all(np.isfinite(tau_cmd)):
                 raise SimulationDiverged(f"controller commanded non-finite torque {tau_cmd} at t = {t:.4f} s")

@@ -194,15 +194,15 @@ class SquareWaveReference(_Stepped):
         self.params = params
         start = tuple(map(float, params.center_px)) if params.start_at_center else None
         super().__init__(dt_s, params.prefilter_rad_s, start)
+        # per axis: (f, φ/2π, centre, amplitude) as floats
+        self._axes = tuple((float(params.frequency_hz[j]), params.phase_rad[j] / _TWO_PI,
+                            float(params.center_px[j]), float(params.amplitude_px[j])) for j in range(2))
 
     def _raw(self, t_s: float) -> tuple[float, float]:
-        p = self.params
-        out = []
-        for j in range(2):
-            frac = (p.frequency_hz[j] * t_s + p.phase_rad[j] / _TWO_PI + 1e-9) % 1.0
-            sign = 1.0 if frac < 0.5 else -1.0
-            out.append(p.center_px[j] + p.amplitude_px[j] * sign)
-        return out[0], out[1]
+        """``SquareWaveParams.raw_px`` at one time, on floats (the same operations)."""
+        (f0, q0, c0, a0), (f1, q1, c1, a1) = self._axes
+        return (c0 + a0 * (1.0 if (f0 * t_s + q0 + 1e-9) % 1.0 < 0.5 else -1.0),
+                c1 + a1 * (1.0 if (f1 * t_s + q1 + 1e-9) % 1.0 < 0.5 else -1.0))
 
 
 class StepReference(_Stepped):
