@@ -69,3 +69,12 @@ def test_a_failing_benchmark_run_is_reported():
     with pytest.raises(RuntimeError, match="failed"):
         suite.realtime("square", ("camera.fps=50", "controller.lost_timeout_s=0.001"), duration_s=0.05,
                        repeats=1)
+
+
+def test_breakdown_lists_every_part():
+    from benchmarks.breakdown import breakdown
+    rows = breakdown("square", repeats=1)
+    assert list(rows) == ["plant", "runner, zero torque", "+ camera, ground truth", "+ camera, rendered and tracked",
+                          "ibvs_pid, ground-truth camera", "whole square"]
+    assert all(math.isfinite(v) and v > 0 for v in rows.values())
+    assert list(breakdown("circle", repeats=1)) == ["plant", "runner, zero torque", "whole circle"]
