@@ -33,8 +33,6 @@ from vsbase.errors import ParameterError, SimulationDiverged
 from vsbase.params import check_finite, check_int, check_nonnegative, check_positive
 
 _F64 = np.dtype(np.float64)
-#: the substep loop runs compiled (robots.chipmunk_loop) when it can
-_COMPILED = _FAST and chipmunk_loop.AVAILABLE
 
 __all__ = ["PlantOptions", "PymunkPlant", "link_body", "place_link"]
 
@@ -164,6 +162,7 @@ class PymunkPlant:
         self._gravity = float(gravity_m_s2)
         self._n_substeps = 0
         self._after_step = None
+        self._space, self._compiled = None, False      # until the subclass builds its space
         self.set_disturbance(options.disturbance_N)
 
     # ------------------------------------------------------------------ construction
@@ -227,7 +226,8 @@ class PymunkPlant:
         self._links_spec = list(links)
         self._cspace = self._space._space if _FAST else None
         self._cbodies = tuple(b._body for b in self._active) if _FAST else ()
-        self._compiled = _FAST and _COMPILED and chipmunk_loop.poses_work()
+        # the hot loops run compiled (robots.chipmunk_loop) when they can
+        self._compiled = _FAST and chipmunk_loop.AVAILABLE and chipmunk_loop.poses_work()
         self._after_step = None   # [q..., qd..., x_E, y_E] after the last compiled step, None otherwise
         if self._compiled:   # addresses for the compiled loops (valid while the space and bodies live)
             self._pspace = chipmunk_loop.pointer(self._cspace)
@@ -265,8 +265,7 @@ class PymunkPlant:
 
     def _update_plain(self) -> None:
         """``_plain``: the compiled substep loop applies (a live space, no friction, no disturbance)."""
-        self._plain = (getattr(self, "_compiled", False) and getattr(self, "_space", None) is not None
-                       and not (self._friction or self._disturbed))
+        self._plain = self._compiled and self._space is not None and not (self._friction or self._disturbed)
 
     @property
     def disturbance_N(self) -> np.ndarray:
@@ -286,9 +285,17 @@ class PymunkPlant:
         SimulationDiverged
             The state became non-finite.
         """
-        if (self._plain and type(tau_Nm) is np.ndarray and tau_Nm.dtype is _F64 and type(n_substeps) is int
-                and tau_Nm.shape == self._tau_shape and n_substeps >= 1):
-            # the runner's call: the compiled loop checks, clips and steps (a refused torque falls through)
+        given = tau_Nm
+        if not (type(tau_Nm) is np.ndarray and tau_Nm.dtype is _F64 and tau_Nm.shape == self._tau_shape):
+            try:
+                tau_Nm = np.array([float(t) for t in (tau_Nm.tolist() if type(tau_Nm) is np.ndarray else tau_Nm)])
+            except (TypeError, ValueError):
+                tau_Nm = None
+            if tau_Nm is None or tau_Nm.shape != self._tau_shape:
+                raise ParameterError(f"tau_Nm = {given!r} is not allowed: expected {self.n_active} finite "
+                                     "torques [N·m]")
+        if self._plain and type(n_substeps) is int and n_substeps >= 1:
+            # the compiled loop checks, clips and steps (a non-finite torque is refused below)
             buf = self._state_buf
             if chipmunk_loop.substeps(chipmunk_loop.ADDRESSES, self._pspace, self._pbodies, tau_Nm, self._tau_clip,
                                       self.physics_dt_s, n_substeps, self._pee, self._ee_local, buf):
@@ -298,17 +305,10 @@ class PymunkPlant:
                     raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = "
                                              f"{self.t_s:.6g} s")
                 return
-        if type(tau_Nm) is np.ndarray and tau_Nm.dtype is _F64 and tau_Nm.shape == self._tau_shape:
-            taus = tau_Nm.tolist()          # already floats
-        else:
-            try:
-                taus = [float(t) for t in (tau_Nm.tolist() if type(tau_Nm) is np.ndarray else tau_Nm)]
-            except (TypeError, ValueError):
-                taus = []
+        taus = tau_Nm.tolist()
         # a finite sum means finite terms (an inf or NaN term makes it inf or NaN); else check each
-        if len(taus) != self.n_active or (not math.isfinite(sum(taus))
-                                          and not all(math.isfinite(t) for t in taus)):
-            raise ParameterError(f"tau_Nm = {tau_Nm!r} is not allowed: expected {self.n_active} finite "
+        if not math.isfinite(sum(taus)) and not all(math.isfinite(t) for t in taus):
+            raise ParameterError(f"tau_Nm = {given!r} is not allowed: expected {self.n_active} finite "
                                  "torques [N·m]")
         if type(n_substeps) is not int:
             n_substeps = check_int("n_substeps", n_substeps, lo=1)
@@ -323,7 +323,7 @@ class PymunkPlant:
         self._after_step = None
         if self._friction or self._disturbed:
             self._step_loaded(taus, n_substeps, dt)
-        else:   # the public API (other pymunk builds)
+        else:   # the public API (other pymunk builds, or the compiled loops unavailable)
             for _ in range(n_substeps):
                 for body, t in zip(self._active, taus):
                     body.torque = t

@@ -294,7 +294,7 @@ class _Control:
     def update(self, t: float, k: int) -> None:
         plant = self.plant
         q, qd = self.state()
-        if not math.isfinite(sum(q) + sum(qd)) and not (_all_finite(q) and _all_finite(qd)):
+        if not (_all_finite(q) and _all_finite(qd)):
             raise SimulationDiverged(f"non-finite plant state at t = {t:.4f} s: q = {np.array(q)}")
         if k % self.n_gap == 0:
             gap = plant.loop_gap_m()
