@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from camera import (PinholeCamera, Recorder, Renderer, RenderStyle, Tracker, VideoFileSource)
+from camera import PinholeCamera, Recorder, Renderer, RenderStyle, Tracker, VideoFileSource
 
 TARGET_RENDER_TRACK_US = 30.0
 TARGET_TRACK_FPS = 2000.0

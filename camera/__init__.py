@@ -16,11 +16,9 @@ Public names::
 from camera.pinhole import PinholeCamera
 from camera.record import SIDECAR_COLUMNS, Recorder, read_sidecar, sidecar_path
 from camera.render import Renderer, RenderStyle
-from camera.replay import (FEATURE_COLUMNS, FeatureTable, read_features_csv, track_source,
-                           write_features_csv)
+from camera.replay import FEATURE_COLUMNS, FeatureTable, read_features_csv, track_source, write_features_csv
 from camera.sensor import CameraSensor, FrameFaults
-from camera.sources import (DeviceSource, FrameSource, ImageFolderSource, VideoFileSource,
-                            natural_key, open_source)
+from camera.sources import DeviceSource, FrameSource, ImageFolderSource, VideoFileSource, natural_key, open_source
 from camera.tracker import Tracker, TrackerParams, TrackResult
 
 __all__ = [

@@ -131,7 +131,7 @@ class PinholeCamera:
 
     # ------------------------------------------------------------------ constructors
     @classmethod
-    def from_pose(cls, R_CW: np.ndarray, t_C, **kwargs) -> "PinholeCamera":
+    def from_pose(cls, R_CW: np.ndarray, t_C, **kwargs) -> PinholeCamera:
         """Build from a rotation matrix ``R_CW`` (3×3, proper) and ``t_C`` [m]."""
         R = np.asarray(R_CW, dtype=float)
         if R.shape != (3, 3) or not np.all(np.isfinite(R)):
@@ -148,7 +148,7 @@ class PinholeCamera:
                      scale_px_per_m: float | None = None, fov_rad: float | None = None,
                      rotation_rad: float = 0.0, width: int = 128, height: int = 128,
                      fps: float = 500.0, exposure_s: float = 0.0, latency_s: float = 0.0,
-                     **distortion) -> "PinholeCamera":
+                     **distortion) -> PinholeCamera:
         """A camera at ``height_m`` above ``center_W`` looking straight down (axis ``−z_W``).
 
         Parameters

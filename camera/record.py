@@ -169,7 +169,7 @@ class Recorder:
             self._writer = None
             self._csv_fh.close()
 
-    def __enter__(self) -> "Recorder":
+    def __enter__(self) -> Recorder:
         return self
 
     def __exit__(self, *exc) -> None:

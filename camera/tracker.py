@@ -48,8 +48,18 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from camera.kernels import (IMAGE_BORDER, NO_BLOB, NO_PIXELS, ROI_BORDER, SEVERAL, TOO_LARGE, TOO_SMALL, VALID,
-                            blob_verdict, track_region)
+from camera.kernels import (
+    IMAGE_BORDER,
+    NO_BLOB,
+    NO_PIXELS,
+    ROI_BORDER,
+    SEVERAL,
+    TOO_LARGE,
+    TOO_SMALL,
+    VALID,
+    blob_verdict,
+    track_region,
+)
 from vsbase.errors import ParameterError
 from vsbase.measurement import Measurement
 from vsbase.params import check_choice, check_int, check_nonnegative, check_positive

@@ -27,13 +27,20 @@ from pathlib import Path
 import numpy as np
 
 import robots
-from robots import FiveBarParams
 from experiments.config import check_common
 from experiments.metrics import circle_metrics
+from robots import FiveBarParams
 from vsbase.errors import ParameterError, SingularConfiguration, UnreachablePoint
 from vsbase.params import check_choice, check_finite, check_nonnegative, check_positive, check_range
-from vservo.ctc import CTCGains, EXPERIMENTAL_GAINS, SIMULATION_GAINS, ComputedTorque, DesiredJointMotion
-from vservo.ctc import JointPID, JointPIDGains
+from vservo.ctc import (
+    EXPERIMENTAL_GAINS,
+    SIMULATION_GAINS,
+    ComputedTorque,
+    CTCGains,
+    DesiredJointMotion,
+    JointPID,
+    JointPIDGains,
+)
 from vservo.experiment import Experiment, Setup
 from vservo.loop import LoopOptions, RunResult
 from vservo.references import CartesianCircle, CartesianCircleParams

@@ -68,12 +68,19 @@ from __future__ import annotations
 
 import contextlib
 import math
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
-from typing import Iterator, Mapping
 
 from vsbase.errors import ParameterError
-from vsbase.params import (check_choice, check_finite, check_int, check_multiple, check_nonnegative,
-                           check_positive, check_range)
+from vsbase.params import (
+    check_choice,
+    check_finite,
+    check_int,
+    check_multiple,
+    check_nonnegative,
+    check_positive,
+    check_range,
+)
 from vservo.filters import METHODS
 from vservo.ibvs import POLICIES
 from vservo.references import SquareWaveParams, SquareWaveReference
@@ -100,7 +107,7 @@ def _nearby_fps(fps: float, physics_dt_s: float) -> str:
     return ", ".join(f"{f:.12g}" for f in options)
 
 
-def check_timing(physics_dt_s: float, camera: "CameraConfig", faults: "FaultConfig | None" = None) -> None:
+def check_timing(physics_dt_s: float, camera: CameraConfig, faults: FaultConfig | None = None) -> None:
     """Camera periods against the physics tick (DESIGN.md §1), with the dotted keys the user sets."""
     period = 1.0 / camera.fps
     n = period / physics_dt_s

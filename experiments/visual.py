@@ -15,12 +15,20 @@ from pathlib import Path
 import numpy as np
 
 import robots
-from robots import FiveBarParams, ThreeRRRParams
 from camera import TrackerParams
-from experiments.config import (CameraConfig, FaultConfig, IBVSConfig, RobotConfig, SquareReferenceConfig,
-                                check_common, check_timing, config_keys)
+from experiments.config import (
+    CameraConfig,
+    FaultConfig,
+    IBVSConfig,
+    RobotConfig,
+    SquareReferenceConfig,
+    check_common,
+    check_timing,
+    config_keys,
+)
 from experiments.metrics import square_metrics
 from experiments.scene import CameraVideo, SceneSensor, estimate_of, make_camera, make_sensor
+from robots import FiveBarParams, ThreeRRRParams
 from vsbase.errors import ConfigurationRefused, ParameterError, SingularConfiguration, UnreachablePoint
 from vservo.certificate import certify
 from vservo.experiment import Experiment, Setup
@@ -108,8 +116,9 @@ def check_reference(model, cam_cfg: CameraConfig, img_pts: np.ndarray, world_pts
                                  f"{model.name} (cond(S) = {cond:.3g} > 1e3)")
 
 
-def check_marker(cam_cfg: CameraConfig, h_px_per_m: float, tracker: TrackerParams = TrackerParams()) -> None:
+def check_marker(cam_cfg: CameraConfig, h_px_per_m: float, tracker: TrackerParams | None = None) -> None:
     """Refuse a marker the tracker would reject in every frame (too few or too many pixels)."""
+    tracker = TrackerParams() if tracker is None else tracker
     if not cam_cfg.render:
         return
     r_px = cam_cfg.marker_radius_m * h_px_per_m

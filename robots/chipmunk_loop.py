@@ -30,7 +30,8 @@ try:
     from llvmlite import ir
     from numba import njit, types
     from numba.extending import intrinsic
-    from pymunk._chipmunk_cffi import ffi as _ffi, lib as _lib
+    from pymunk._chipmunk_cffi import ffi as _ffi
+    from pymunk._chipmunk_cffi import lib as _lib
 
     def _address(name: str) -> int:
         return int(_ffi.cast("uintptr_t", _ffi.addressof(_lib, name)))

@@ -154,7 +154,8 @@ class FiveBarParams:
         if d_min >= self.L3_m + self.L4_m or d_max <= abs(self.L3_m - self.L4_m):
             raise ParameterError(
                 f"L1_m, L2_m, L3_m, L4_m, L5_m = ({self.L1_m}, {self.L2_m}, {self.L3_m}, {self.L4_m}, "
-                f"{self.L5_m}) m is not allowed: the five-bar cannot close (crank tips are {d_min:g}..{d_max:g} m apart, the couplers "
+                f"{self.L5_m}) m is not allowed: the five-bar cannot close "
+                f"(crank tips are {d_min:g}..{d_max:g} m apart, the couplers "
                 f"reach {abs(self.L3_m - self.L4_m):g}..{self.L3_m + self.L4_m:g} m)")
 
     @property

@@ -22,7 +22,7 @@ def _held(model, y0, taus, hold_s, rhs, rtol, atol):
     out = np.empty((taus.shape[0] + 1, y0.size))
     out[0] = y = y0
     for i, tau in enumerate(taus):
-        sol = solve_ivp(lambda t, s: rhs(s, tau), (0.0, hold_s), y, method="DOP853", rtol=rtol, atol=atol)
+        sol = solve_ivp(lambda t, s, tau=tau: rhs(s, tau), (0.0, hold_s), y, method="DOP853", rtol=rtol, atol=atol)
         if not sol.success:
             raise SimulationDiverged(f"reference integration of {model.name} failed at interval {i}: {sol.message}")
         out[i + 1] = y = sol.y[:, -1]

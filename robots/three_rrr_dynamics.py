@@ -66,7 +66,8 @@ def arm_rows(k: tuple, i: int, x: float, y: float, vx: float = 0.0, vy: float = 
     [1/m] (module docstring) and their time derivatives ``dq, da`` [1/(m·s)]:
 
     .. math::  \\dot w_q = \\frac{(q̇+α̇)\\, e^\\perp(q+α)}{L \\sin α} - w_q \\frac{α̇ \\cos α}{\\sin α},\\qquad
-               \\dot w_α = -\\frac{q̇\\, e^\\perp(q) + (q̇+α̇)\\, e^\\perp(q+α)}{L \\sin α} - w_α \\frac{α̇ \\cos α}{\\sin α}
+               \\dot w_α = -\\frac{q̇\\, e^\\perp(q) + (q̇+α̇)\\, e^\\perp(q+α)}{L \\sin α}
+                 - w_α \\frac{α̇ \\cos α}{\\sin α}
 
     with ``e^⊥(φ) = (−sin φ, cos φ)``.
     """

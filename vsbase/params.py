@@ -20,8 +20,9 @@ import re
 import tomllib
 import types
 import typing
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from vsbase.errors import ParameterError
 
@@ -244,7 +245,7 @@ def from_mapping(cls: type, mapping: Mapping[str, Any], *, base: Any = None, pre
         if not isinstance(key, str) or key not in fields:
             raise _unknown_key(prefix + str(key), [prefix + k for k in valid_keys(cls)])
     kwargs: dict[str, Any] = {}
-    for name, f in fields.items():
+    for name, _f in fields.items():
         tp = hints[name]
         dotted = prefix + name
         if name in mapping:

@@ -336,7 +336,8 @@ def certify(gains: IBVSPIDGains, model, region_points, true_camera: PlanarCamera
     search_a : bool
         Run the search (d) for failed conditions.
     """
-    from vservo.certificate_search import evaluate, search_a as _search
+    from vservo.certificate_search import evaluate
+    from vservo.certificate_search import search_a as _search
 
     check_method(discretization)
     est = true_camera if estimate_camera is None else estimate_camera

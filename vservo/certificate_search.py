@@ -90,7 +90,7 @@ def evaluate(gains: IBVSPIDGains, ctx: dict) -> dict:
     ctx["h_min_lyapunov_px_per_m"] = lyapunov_h_threshold(gains, ctx["lambda_min_M_kg"], ctx["lambda_max_M_kg"])
     ctx["h_min_paper_worst_case_px_per_m"] = lyapunov_h_threshold(
         gains, ctx["lambda_min_M_kg"], ctx["lambda_max_M_kg"], paper_style=True)
-    for name, cond in c.items():
+    for _name, cond in c.items():
         if not cond["pass"] and isinstance(cond["value"], (int, float)) and isinstance(
                 cond["threshold"], (int, float)):
             cond["shortfall"] = (cond["threshold"] - cond["value"]) if cond["kind"] != "sampled" else (

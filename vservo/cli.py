@@ -12,13 +12,21 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from vsbase.errors import ConfigurationRefused, ParameterError, VServoError
 from vservo import experiment as registry
-from vservo.session import (EXIT_FAULT, EXIT_INTERRUPTED, EXIT_INVALID, EXIT_OK, EXIT_REFUSED, clear_previous_run,
-                            default_out_dir, execute)
+from vservo.session import (
+    EXIT_FAULT,
+    EXIT_INTERRUPTED,
+    EXIT_INVALID,
+    EXIT_OK,
+    EXIT_REFUSED,
+    clear_previous_run,
+    default_out_dir,
+    execute,
+)
 
 EPILOG = """\
 examples:

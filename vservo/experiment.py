@@ -34,7 +34,7 @@ class CertificateLike(Protocol):
 class FrameSinkFactory(Protocol):
     """Opens a video of what the controller saw; the sink is called per frame and closed at the end."""
 
-    def __call__(self, out_dir: Path) -> "ClosableSink": ...
+    def __call__(self, out_dir: Path) -> ClosableSink: ...
 
 
 class ClosableSink(Protocol):

@@ -12,7 +12,8 @@ centres).  Variable names carry the frame: ``p_WE`` is the end-effector E in W.
 
 from __future__ import annotations
 
-from typing import Protocol, Sequence, runtime_checkable
+from collections.abc import Sequence
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import csv
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -57,7 +57,7 @@ class RunLog:
         np.savez_compressed(path, columns=np.array(self.columns), data=self.data)
 
     @classmethod
-    def from_csv(cls, path: str | Path) -> "RunLog":
+    def from_csv(cls, path: str | Path) -> RunLog:
         """Read a ``log.csv`` back."""
         with Path(path).open(newline="") as fh:
             reader = csv.reader(fh)

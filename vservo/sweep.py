@@ -16,10 +16,11 @@ import os
 import re
 import sys
 import time
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 from vsbase.errors import ParameterError
 from vsbase.params import parse_assignment
@@ -150,7 +151,8 @@ def sweep(name: str, grid_items: Sequence[str], out_root: str | Path, *, sets: S
 
 def _run_dask(address: str, args: list[tuple], t0: float) -> list[dict[str, Any]]:
     try:
-        from distributed import Client, as_completed as dask_completed
+        from distributed import Client
+        from distributed import as_completed as dask_completed
     except ImportError:
         raise ParameterError(f"--scheduler {address!r} needs Dask: pip install 'dask[distributed]' "
                              "(the project's dask extra)") from None

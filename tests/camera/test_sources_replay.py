@@ -10,9 +10,21 @@ import numpy as np
 import pytest
 
 import camera.sources as sources_mod
-from camera import (CameraSensor, FrameFaults, ImageFolderSource, PinholeCamera, Recorder,
-                    RenderStyle, Tracker, VideoFileSource, natural_key, open_source, read_features_csv,
-                    track_source, write_features_csv)
+from camera import (
+    CameraSensor,
+    FrameFaults,
+    ImageFolderSource,
+    PinholeCamera,
+    Recorder,
+    RenderStyle,
+    Tracker,
+    VideoFileSource,
+    natural_key,
+    open_source,
+    read_features_csv,
+    track_source,
+    write_features_csv,
+)
 from camera.sources import DeviceSource
 from vsbase.errors import FrameSourceError, ParameterError
 

@@ -11,9 +11,8 @@ import numpy as np
 import pytest
 
 from camera import Recorder, open_source, sidecar_path
-from vservo import cli, experiment
 from vsbase.errors import FrameSourceError, ParameterError
-
+from vservo import cli, experiment
 
 # ----------------------------------------------------------------------------- fixtures: bad sources
 

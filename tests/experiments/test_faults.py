@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from experiments.visual import SquareExperiment
-from vservo import cli
 from vsbase.errors import SingularConfiguration
+from vservo import cli
 from vservo.runlog import RunLog
 from vservo.session import execute
 

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 
-
 def test_square_converges_before_each_switch(run_exp):
     # 4 s: switches of v at 1.25 and 3.75 s and of u at 2.5 s; the v step at 1.25 s is a complete
     # segment (rise, overshoot, settling). Rendered, tracked, 1 frame of latency.

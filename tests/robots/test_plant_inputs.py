@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import robots
-from robots import chipmunk_loop
 import robots.pymunk_common as pc
+from robots import chipmunk_loop
 from vsbase.errors import ParameterError
 
 

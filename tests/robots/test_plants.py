@@ -10,8 +10,8 @@ import pytest
 import robots
 from robots.params import FiveBarParams
 from robots.reference import simulate_five_bar, simulate_three_rrr
-from vservo.interfaces import Plant
 from vsbase.errors import ParameterError
+from vservo.interfaces import Plant
 
 HOLD_S = 0.01     # torque hold of the comparisons; the plant substeps at 1e-4 s (100 per hold)
 GAP_MAX_M = 1e-5  # loop-closure gap limit: 0.01 mm (issue 3)

@@ -10,7 +10,8 @@ import datetime
 import tomllib
 
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from experiments.circle import CircleConfig
 from experiments.replay import ReplayConfig

@@ -5,11 +5,21 @@ import math
 import tomllib
 
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vsbase.errors import ParameterError, VServoError
-from vsbase.params import (check_multiple, check_positive, check_range, dump_toml, from_mapping,
-                           override, parse_assignment, to_mapping, valid_keys)
+from vsbase.params import (
+    check_multiple,
+    check_positive,
+    check_range,
+    dump_toml,
+    from_mapping,
+    override,
+    parse_assignment,
+    to_mapping,
+    valid_keys,
+)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -8,14 +8,21 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from vsbase.measurement import Measurement
 from vsbase.planar import PlanarCamera, rot2
-from vservo.certificate import (certify, closed_loop_matrix, lyapunov_h_threshold, lyapunov_matrices,
-                                lyapunov_rate, lyapunov_value, region_of_attraction)
+from vservo.certificate import (
+    certify,
+    closed_loop_matrix,
+    lyapunov_h_threshold,
+    lyapunov_matrices,
+    lyapunov_rate,
+    lyapunov_value,
+    region_of_attraction,
+)
 from vservo.certificate_sampled import loop_monodromy, spectral_radius
 from vservo.filters import lead_filter_ss
 from vservo.ibvs import IBVSPID, IBVSPIDGains
 from vservo.references import ConstantReference
-from vsbase.measurement import Measurement
 
 PAPER = IBVSPIDGains()
 F = np.diag([1.0, -1.0])
@@ -123,7 +130,7 @@ def test_endpoint_check_covers_every_M_in_the_eigenvalue_range():
             # build the 8×8 form from lyapunov_value / lyapunov_rate by polarisation
             B = np.eye(8)
 
-            def form(x):
+            def form(x, M=M, which=which):
                 Y, Xd, vt, Z = x[0:2], x[2:4], x[4:6], x[6:8]
                 return (lyapunov_value(g, h, M, Y, Xd, vt, Z) if which == 0
                         else -lyapunov_rate(g, h, M, Y, Xd, vt, Z))

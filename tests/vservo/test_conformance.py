@@ -14,7 +14,7 @@ import robots
 from camera import CameraSensor, PinholeCamera
 from robots.point_mass import PointMassPlant
 from vsbase.measurement import Measurement
-from vservo.ctc import CTCGains, ComputedTorque, DesiredJointMotion, JointPID, JointPIDGains
+from vservo.ctc import ComputedTorque, CTCGains, DesiredJointMotion, JointPID, JointPIDGains
 from vservo.ibvs import IBVSPID, IBVSPIDGains
 from vservo.interfaces import Controller, Plant, Sensor
 from vservo.references import CartesianCircle, SquareWaveParams, SquareWaveReference

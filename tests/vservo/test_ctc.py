@@ -6,8 +6,16 @@ import numpy as np
 import pytest
 
 from vsbase.errors import ParameterError
-from vservo.ctc import (EXPERIMENTAL_GAINS, SIMULATION_GAINS, CTCGains, ComputedTorque, DesiredJointMotion,
-                        JointPID, JointPIDGains, joint_motion)
+from vservo.ctc import (
+    EXPERIMENTAL_GAINS,
+    SIMULATION_GAINS,
+    ComputedTorque,
+    CTCGains,
+    DesiredJointMotion,
+    JointPID,
+    JointPIDGains,
+    joint_motion,
+)
 from vservo.references import CartesianCircle, CartesianCircleParams
 
 L1, L2 = 0.25, 0.22
@@ -192,7 +200,7 @@ def test_ctc_on_the_five_bar_tracks_the_circle():
         emax = max(emax, float(np.abs(qr - q).max()))
         h = dt / sub
         for _ in range(sub):   # RK4 on the analytic five-bar
-            f = lambda q_, w_: (w_, fb.forward_dynamics(q_, w_, tau))
+            f = lambda q_, w_, tau=tau: (w_, fb.forward_dynamics(q_, w_, tau))
             k1 = f(q, qd)
             k2 = f(q + h / 2 * k1[0], qd + h / 2 * k1[1])
             k3 = f(q + h / 2 * k2[0], qd + h / 2 * k2[1])

@@ -65,8 +65,10 @@ def simulate(ctrl, robot, cam, *, Tc=1e-3, Tf=1e-3, latency=0.0, T=3.0, x0=(0.01
     return np.array(xs), np.array(taus)
 
 
-def make(h=1800.0, gains=IBVSPIDGains(k3=0.0), target=(0.0, 0.0), options=IBVSPIDOptions(), Tf=1e-3,
+def make(h=1800.0, gains=None, target=(0.0, 0.0), options=None, Tf=1e-3,
          robot=None, estimate=None, theta=0.4):
+    gains = IBVSPIDGains(k3=0.0) if gains is None else gains
+    options = IBVSPIDOptions() if options is None else options
     cam = PlanarCamera(h_px_per_m=h, theta_rad=theta, handedness=-1, c_px=(64.0, 64.0))
     est = cam if estimate is None else estimate
     robot = PointMassRobot() if robot is None else robot

@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 
 from robots.point_mass import PointMassParams, PointMassPlant
+from tests.vservo.stubs import GroundTruthSensor, ImagePD, ScriptedController
 from vsbase.errors import ParameterError, TrackingLost
 from vservo.loop import LoopOptions, run_loop
-
-from tests.vservo.stubs import GroundTruthSensor, ImagePD, ScriptedController
 
 H = 1e-4  # physics period [s]
 
@@ -43,7 +42,7 @@ def test_torque_held_between_control_ticks():
                    np.random.default_rng(0))
     assert res.error is None
     # every chunk the plant integrated used the torque of the latest control tick at or before it
-    for t0, n, f in plant.applied:
+    for t0, _n, f in plant.applied:
         k = int(np.floor(t0 / 2e-3 + 1e-9))
         np.testing.assert_allclose(f, [np.sin(1e3 * k * 2e-3), 0.1], atol=1e-15)
     # total integrated time = duration, split at control ticks, captures and arrivals

@@ -6,9 +6,17 @@ import numpy as np
 import pytest
 
 from vsbase.errors import ParameterError
-from vservo.references import (CartesianCircle, CartesianCircleParams, ConstantReference, ImageCircleParams,
-                               ImageCircleReference, SquareWaveParams, SquareWaveReference, StepParams,
-                               StepReference)
+from vservo.references import (
+    CartesianCircle,
+    CartesianCircleParams,
+    ConstantReference,
+    ImageCircleParams,
+    ImageCircleReference,
+    SquareWaveParams,
+    SquareWaveReference,
+    StepParams,
+    StepReference,
+)
 
 DT = 1e-3
 

@@ -1,21 +1,20 @@
 """The run directory and the CLI, with a stand-in experiment (point mass, ground-truth camera)."""
 
 import csv
-import re
 import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
 
 from robots.point_mass import PointMassParams, PointMassPlant
+from tests.vservo.stubs import GroundTruthSensor, ImagePD, ScriptedController
 from vsbase.errors import ParameterError, TrackingLost
 from vsbase.params import check_positive
 from vservo import cli, experiment
 from vservo.experiment import Experiment, Setup
 from vservo.loop import LoopOptions
-
-from tests.vservo.stubs import GroundTruthSensor, ImagePD, ScriptedController
 
 
 @dataclasses.dataclass(frozen=True)
