@@ -207,6 +207,9 @@ class CircleExperiment(Experiment):
         log = result.log
         p_ref = self._desired_path(cfg, log["t_s"])
         from experiments import plots  # matplotlib is imported only when figures are drawn
-        return [plots.plane_path(log, out_dir, p_ref), plots.joint_errors(log, out_dir, "position"),
-                plots.joint_errors(log, out_dir, "velocity"),
-                plots.torques(log, out_dir, setup.plant.tau_max_Nm)]
+        lab = plots.labels_for(setup)
+        return [plots.plane_path(log, out_dir, p_ref, cfg.trajectory.center_m, 0.5 * cfg.trajectory.diameter_m,
+                                 labels=lab),
+                plots.joint_errors(log, out_dir, "position", labels=lab),
+                plots.joint_errors(log, out_dir, "velocity", labels=lab),
+                plots.torques(log, out_dir, setup.plant.tau_max_Nm, labels=lab)]

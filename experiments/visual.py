@@ -232,8 +232,10 @@ class SquareExperiment(Experiment):
     def plots(self, cfg: SquareConfig, setup: Setup, result: RunResult, out_dir: Path) -> list[Path]:
         log = result.log
         from experiments import plots  # matplotlib is imported only when figures are drawn
-        return [plots.image_trajectory(log, out_dir), plots.features(log, out_dir),
-                plots.image_error(log, out_dir), plots.torques(log, out_dir, setup.plant.tau_max_Nm)]
+        lab = plots.labels_for(setup)
+        return [plots.image_trajectory(log, out_dir, labels=lab), plots.features(log, out_dir, labels=lab),
+                plots.image_error(log, out_dir, labels=lab),
+                plots.torques(log, out_dir, setup.plant.tau_max_Nm, labels=lab)]
 
 
 class SquareFiveBarExperiment(SquareExperiment):

@@ -44,6 +44,7 @@ class FiveBar:
     """
 
     name = "five_bar"
+    joint_names = ("θ2", "θ5")   #: the actuated joints as the paper names them (order of q)
     n_active = 2
 
     def __init__(self, params: FiveBarParams | None = None):

@@ -40,6 +40,7 @@ class ThreeRRR:
     """
 
     name = "three_rrr"
+    joint_names = ("q1", "q2", "q3")   #: the actuated base joints (order of q)
     n_active = 3
 
     def __init__(self, params: ThreeRRRParams | None = None):

@@ -130,25 +130,40 @@ def _is_dataclass_type(tp: Any) -> bool:
     return isinstance(tp, type) and dataclasses.is_dataclass(tp)
 
 
-def _unknown_key(key: Any, valid: typing.Iterable[str]) -> ParameterError:
-    """The error for an unknown (dotted) key: the closest valid key, then the valid keys of its table."""
+def _closest(name: str, candidates: typing.Iterable[str], cutoff: float) -> str | None:
+    """The candidate closest to ``name``, ignoring case (``Camera.FPS`` finds ``camera.fps``)."""
+    by_lower = {c.lower(): c for c in candidates}
+    close = difflib.get_close_matches(name.lower(), list(by_lower), n=1, cutoff=cutoff)
+    return by_lower[close[0]] if close else None
+
+
+def _unknown_key(key: Any, valid: typing.Iterable[str], *, table: bool = False) -> ParameterError:
+    """The error for an unknown (dotted) key: the closest valid key, then the valid keys of its table.
+
+    ``table=True`` when the unknown key was given a table (``[cameras]`` in a TOML
+    file): the closest *table* is suggested, not a key inside one.
+    """
     key = str(key)
     valid = sorted(valid)
     tables = sorted({k.rsplit(".", 1)[0] for k in valid if "." in k})
     if key in tables:  # a table given a value: ``--set camera=5``
         inside = [k for k in valid if k.startswith(key + ".")]
         return ParameterError(f"{key!r} is a table, not a value: set one of its keys ({', '.join(inside)})")
-    close = difflib.get_close_matches(key, valid, n=1, cutoff=0.5)
-    if not close:  # a misspelt table name: compare the last part within every table
+    if table:
+        close_table = _closest(key, tables, 0.5)
+        hint = f"; did you mean [{close_table}]?" if close_table else ""
+        return ParameterError(f"unknown table [{key}]{hint} (valid tables: {', '.join(tables) or 'none'})")
+    close = _closest(key, valid, 0.5)
+    if close is None:  # a misspelt table name: compare the last part within every table
         last = key.rsplit(".", 1)[-1]
         by_leaf = {k.rsplit(".", 1)[-1]: k for k in valid}
-        leaf = difflib.get_close_matches(last, list(by_leaf), n=1, cutoff=0.8)
-        close = [by_leaf[leaf[0]]] if leaf else []
-    hint = f"; did you mean {close[0]!r}?" if close else ""
-    table = key.rsplit(".", 1)[0] if "." in key else ""
-    same = [k for k in valid if table and k.startswith(table + ".")]
+        leaf = _closest(last, by_leaf, 0.8)
+        close = by_leaf[leaf] if leaf else None
+    hint = f"; did you mean {close!r}?" if close else ""
+    table_name = key.rsplit(".", 1)[0] if "." in key else ""
+    same = [k for k in valid if table_name and k.startswith(table_name + ".")]
     listed = same or valid
-    where = f"valid keys in [{table}]" if same else "valid keys"
+    where = f"valid keys in [{table_name}]" if same else "valid keys"
     return ParameterError(f"unknown key {key!r}{hint} ({where}: {', '.join(listed)})")
 
 
@@ -243,7 +258,8 @@ def from_mapping(cls: type, mapping: Mapping[str, Any], *, base: Any = None, pre
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     for key in mapping:
         if not isinstance(key, str) or key not in fields:
-            raise _unknown_key(prefix + str(key), [prefix + k for k in valid_keys(cls)])
+            raise _unknown_key(prefix + str(key), [prefix + k for k in valid_keys(cls)],
+                               table=isinstance(mapping[key], Mapping))
     kwargs: dict[str, Any] = {}
     for name, _f in fields.items():
         tp = hints[name]
@@ -300,14 +316,15 @@ def valid_keys(cls: type, prefix: str = "") -> list[str]:
     return keys
 
 
-def parse_assignment(text: str) -> tuple[str, str]:
-    """Split ``"key=value"`` from the command line."""
+def parse_assignment(text: str, option: str = "--set", example: str = "controller.k3=0") -> tuple[str, str]:
+    """Split ``"key=value"`` from the command line (``option`` and ``example`` name it in errors)."""
     if "=" not in text:
-        raise ParameterError(f"--set {text!r} is not allowed: expected KEY=VALUE, e.g. controller.k3=0")
+        form = "KEY=VALUE" if option == "--set" else "KEY=V1,V2,..."
+        raise ParameterError(f"{option} {text!r} is not allowed: expected {form}, e.g. {example}")
     key, value = text.split("=", 1)
     key = key.strip()
     if not key:
-        raise ParameterError(f"--set {text!r} is not allowed: the key is empty")
+        raise ParameterError(f"{option} {text!r} is not allowed: the key is empty, e.g. {example}")
     return key, value.strip()
 
 

@@ -41,7 +41,7 @@ def parse_grid(items: Sequence[str]) -> list[tuple[str, list[str]]]:
     grid = []
     seen = set()
     for item in items:
-        key, values = parse_assignment(item)
+        key, values = parse_assignment(item, "--grid", "camera.fps=250,500")
         vals = [v.strip() for v in values.split(",") if v.strip()]
         if not vals:
             raise ParameterError(f"--grid {item!r} is not allowed: give at least one value, KEY=V1,V2,...")

@@ -150,3 +150,26 @@ def test_planar_camera_refuses_points_of_the_wrong_length():
         PlanarCamera(1000.0, O_W_m=(1, 2, 3))
     with pytest.raises(ParameterError, match=r"handedness = True"):
         PlanarCamera(1000.0, handedness=True)
+
+
+# ---------------------------------------------------------------- messages a user reads
+
+
+def test_suggestions_ignore_case():
+    from experiments.visual import SquareConfig
+    with pytest.raises(ParameterError, match=r"unknown key 'Camera.FSP'; did you mean 'camera.fps'"):
+        override(SquareConfig(), {"Camera.FSP": "250"})
+
+
+def test_unknown_table_suggests_a_table_not_a_key():
+    from experiments.visual import SquareConfig
+    with pytest.raises(ParameterError, match=r"unknown table \[cameras\]; did you mean \[camera\]\?") as e:
+        from_mapping(SquareConfig, {"cameras": {"fps": 250}})
+    assert "camera.fps" not in str(e.value).split("(")[0]
+
+
+def test_grid_syntax_errors_name_grid():
+    from vservo.sweep import parse_grid
+    with pytest.raises(ParameterError, match=r"--grid 'camera.fps' is not allowed: expected KEY=V1,V2,\.\.\., "
+                                             r"e\.g\. camera\.fps=250,500"):
+        parse_grid(["camera.fps"])
