@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vsbase.errors import ConfigurationRefused, ParameterError, VServoError
+from vservo import console
 from vservo import experiment as registry
 from vservo.session import (
     EXIT_FAULT,
@@ -135,27 +136,10 @@ def _cmd_run(args) -> int:
     if outcome.exit_code == EXIT_REFUSED:
         return EXIT_REFUSED
     print(f"results in {outcome.out_dir}")
-    for key in exp_summary_keys(s):
-        print(f"  {key:<28} {format_value(s[key])}")
+    print("\n".join(console.summary_lines(s)))
     if s.get("error"):
         print(f"run-time fault: {s['error']}", file=sys.stderr)
     return outcome.exit_code
-
-
-def exp_summary_keys(summary: dict) -> list[str]:
-    """The summary keys worth a line on the terminal."""
-    keys = ["status", "certified", "simulated_s", "wall_s", "realtime_factor", "frames", "invalid_frames",
-            "saturated_fraction"]
-    keys += list(summary.get("headline", []))
-    return [k for k in keys if k in summary]
-
-
-def format_value(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    if isinstance(v, list):
-        return "[" + ", ".join(format_value(x) for x in v) + "]"
-    return str(v)
 
 
 def _cmd_check(args) -> int:
@@ -177,8 +161,7 @@ def _cmd_replay(args) -> int:
     out = Path(args.out) if args.out else default_out_dir("replay")
     summary = exp.replay(cfg, out)
     print(f"results in {out}")
-    for key in summary.get("headline", []):
-        print(f"  {key:<28} {format_value(summary[key])}")
+    print("\n".join(console.summary_lines(summary, summary.get("headline", []))))
     return EXIT_OK
 
 

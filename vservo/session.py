@@ -27,6 +27,7 @@ from vsbase.errors import ConfigurationRefused, ParameterError, RunInterrupted, 
 from vsbase.jsonable import jsonable
 from vsbase.params import dump_toml, to_mapping
 from vservo.experiment import Experiment, Setup
+from vservo.jit_time import compile_timer
 from vservo.loop import RunResult, run_loop
 
 EXIT_OK, EXIT_INVALID, EXIT_REFUSED, EXIT_FAULT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
@@ -114,6 +115,11 @@ def _write_config(out: Path, exp: Experiment, cfg: Any) -> None:
         to_mapping(cfg), header=f"vservo run {exp.name}: fully resolved configuration"))
 
 
+def _realtime_factor(sim_s: float, wall_s: float) -> float | None:
+    """Simulated over wall time, the compilation of the kernels left out (None for a run too short to time)."""
+    return sim_s / wall_s if wall_s > 0 else None
+
+
 def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = False,
             uncertified: bool = False, progress: bool | None = None, plots: bool = True,
             echo: Callable[[str], None] = print) -> Outcome:
@@ -163,8 +169,9 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
     sink = setup.video(out) if (video and setup.video is not None) else None
     rng = np.random.default_rng(setup.seed)
     try:
-        result = run_loop(setup.plant, setup.controller, setup.sensor, setup.options, rng,
-                          q0=setup.q0, qd0=setup.qd0, frame_sink=sink, label=exp.name)
+        with compile_timer() as jit:  # the first run after an install compiles the kernels
+            result = run_loop(setup.plant, setup.controller, setup.sensor, setup.options, rng,
+                              q0=setup.q0, qd0=setup.qd0, frame_sink=sink, label=exp.name)
     except ParameterError as exc:  # refused by the runner before the first tick
         if sink is not None:
             sink.close()
@@ -175,8 +182,8 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
     summary.update(
         status="ok" if err is None else "fault",
         error=None if err is None else f"{type(err).__name__}: {err}",
-        simulated_s=result.sim_s, wall_s=result.wall_s,
-        realtime_factor=result.sim_s / result.wall_s if result.wall_s > 0 else None,
+        simulated_s=result.sim_s, wall_s=result.wall_s, compile_s=jit.seconds,
+        realtime_factor=_realtime_factor(result.sim_s, result.wall_s - jit.seconds),
         control_ticks=result.control_ticks, frames=result.frames,
         invalid_frames=result.invalid_frames,
         saturated_fraction=result.saturated_ticks / max(result.control_ticks, 1),
