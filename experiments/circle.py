@@ -203,6 +203,16 @@ class CircleExperiment(Experiment):
         p_ref = self._desired_path(cfg, log["t_s"])
         return circle_metrics(log, p_ref, cfg.trajectory.center_m, 0.5 * cfg.trajectory.diameter_m)
 
+    def log_video(self, cfg: CircleConfig, setup: Setup, result: RunResult, out_dir: Path) -> list[Path]:
+        """``camera.mp4``: a witness camera over the five-bar, drawn from the log (the circle has no camera
+        in the loop)."""
+        from experiments.log_video import write_log_video
+        log = result.log
+        model = setup.plant.model
+        # joint_points: A, C2, B, D, P; the links: crank 2 (C2-B), coupler 3 (B-P), coupler 4 (D-P), crank 5 (A-D)
+        return write_log_video(out_dir, log, model.joint_points, [(1, 2), (2, 4), (3, 4), (0, 3)],
+                               self._desired_path(cfg, log["t_s"]))
+
     def plots(self, cfg: CircleConfig, setup: Setup, result: RunResult, out_dir: Path) -> list[Path]:
         log = result.log
         p_ref = self._desired_path(cfg, log["t_s"])

@@ -107,6 +107,14 @@ class Experiment(abc.ABC):
     def plots(self, cfg: Any, setup: Setup, result: RunResult, out_dir: Path) -> list[Path]:
         return []
 
+    def log_video(self, cfg: Any, setup: Setup, result: RunResult, out_dir: Path) -> list[Path] | None:
+        """For ``--video`` on a run with no camera in the loop: a video drawn from the log, or None.
+
+        Experiments whose :class:`Setup` has a ``video`` sink record what the
+        controller saw instead; this hook is for the others (the computed-torque circle).
+        """
+        return None
+
 
 _REGISTRY: dict[str, Experiment] = {}
 _BROKEN: dict[str, str] = {}  # entry points that failed to load: name -> reason

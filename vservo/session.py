@@ -154,7 +154,8 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
         "certificate": None if cert is None else cert.to_dict(),
         "notes": list(setup.notes), **setup.extra,
     }
-    if video and setup.video is None:
+    from_log = video and setup.video is None and type(exp).log_video is not Experiment.log_video
+    if video and setup.video is None and not from_log:
         summary["notes"].append("--video: no camera video is written (this run renders no camera images: "
                                 "no camera, or camera.render = false)")
     for note in summary["notes"]:
@@ -197,6 +198,8 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
             summary.update(exp.metrics(cfg, setup, result))
             if plots:
                 files += exp.plots(cfg, setup, result, out)
+            if from_log:
+                files += exp.log_video(cfg, setup, result, out) or []
         summary["files"] = sorted(str(Path(f).name) for f in files)
     except Exception as exc:  # noqa: BLE001 - the summary records it, then it propagates
         summary.update(status="fault", error=f"{type(exc).__name__} while writing results: {exc}")
