@@ -162,15 +162,13 @@ class SquareExperiment(Experiment):
         check_marker(cfg.camera, true_planar.h_px_per_m)
         frame_period = 1.0 / cfg.camera.fps
         with config_keys(_KEYS):  # the runner's schedule, checked now rather than after the files are opened
-            Schedule(cfg.physics_dt_s, cfg.control_dt_s, cfg.duration_s, frame_period, cfg.camera.exposure_s,
-                     cfg.camera.latency_s, cfg.camera.blur_samples)
+            sched = Schedule(cfg.physics_dt_s, cfg.control_dt_s, cfg.duration_s, frame_period,
+                             cfg.camera.exposure_s, cfg.camera.latency_s, cfg.camera.blur_samples)
         timing = (f"camera.fps = {cfg.camera.fps!r}, camera.latency_frames = {cfg.camera.latency_frames!r}, "
                   f"control_dt_s = {cfg.control_dt_s!r}")
         with config_keys({}, f"{timing}: the stability certificate cannot analyse this timing"):
-            cert = certify(gains, model, world_pts, true_planar, est, frame_period_s=frame_period,
-                           latency_s=cfg.camera.latency_s + 0.5 * cfg.camera.exposure_s,
-                           control_dt_s=cfg.control_dt_s, discretization=c.discretization,
-                           gravity_compensation=c.gravity_compensation)
+            cert = certify(gains, model, world_pts, true_planar, est, schedule=sched,
+                           discretization=c.discretization, gravity_compensation=c.gravity_compensation)
         ref = r.build(center, cfg.control_dt_s)
         options = IBVSPIDOptions(discretization=c.discretization, invalid_policy=c.invalid_policy,
                                  lost_timeout_s=c.lost_timeout_s, decay_tau_s=c.decay_tau_s,

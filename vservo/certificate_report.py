@@ -1,71 +1,157 @@
-"""Human-readable text of a :class:`vservo.certificate.Certificate`."""
+"""Human-readable text of a certificate (:class:`vservo.certificate_types.Certificate`).
+
+Every number carries its unit and a rounding suited to it; a failed condition
+says by how much, where ``a`` alone would make it pass (an interval when it is
+one), or "none" and what else would help.
+"""
 
 from __future__ import annotations
 
 import math
 
+__all__ = ["format_certificate", "fmt"]
 
-def _fmt(v) -> str:
+_RELATION = {">": ">", "<": "<", ">=": "≥", "==": "="}
+
+
+def fmt(v, units: str = "", digits: int = 4) -> str:
+    """``v`` rounded to ``digits`` significant digits with its units; "none" for None, "∞" for inf."""
+    if v is None:
+        return "none"
     if isinstance(v, bool):
         return "yes" if v else "no"
+    if isinstance(v, int):
+        s = f"{v:+d}" if units == "±" else str(v)
+        return s if units in ("", "±") else f"{s} {units}"
     if isinstance(v, float):
+        if math.isnan(v):
+            return "–"
         if math.isinf(v):
-            return "inf"
-        return f"{v:.4g}"
-    if v is None:
-        return "-"
+            s = "∞" if v > 0 else "−∞"
+        elif 10 ** digits <= abs(v) < 1e7:
+            s = f"{v:.0f}".replace("-", "−")
+        else:
+            s = f"{v:.{digits}g}".replace("-", "−").replace("e+0", "e+").replace("e−0", "e−")
+        return f"{s} {units}" if units else s
     return str(v)
 
 
+def _interval(lo: float, hi: float, units: str = "1/s") -> str:
+    if hi == math.inf:
+        return f"a > {fmt(lo, units, 3)}"
+    if lo <= 0.0:
+        return f"a < {fmt(hi, units, 3)}"
+    if hi / lo < 1.0005:
+        return f"a ≈ {fmt(lo, units, 4)}"
+    return f"{fmt(lo, '', 3)}–{fmt(hi, units, 3)}"
+
+
+def _a_text(search) -> str:
+    if not search.intervals:
+        return f"passing a: none ({search.note})"
+    parts = ", ".join(_interval(lo, hi) for lo, hi in search.intervals)
+    return f"passing a: {parts}, {search.note}"
+
+
+def _hint(c, cert) -> str:
+    """What else would help a failed condition."""
+    an, ctx = cert.analysis, cert.context
+    if c.name in ("V_positive_definite", "Vdot_negative_definite", "region_of_attraction"):
+        h_min = an.h_min_lyapunov_px_per_m
+        return ("a larger camera scale would help: the Lyapunov conditions need h ≥ " + fmt(h_min, "px/m", 4)
+                if h_min is not None else "no camera scale up to 1e7 px/m satisfies them: change k1, k2 or k3")
+    if c.name == "sampled_data_stable":
+        return "a higher frame rate, less latency or a shorter exposure would help, or smaller k1, k2"
+    if c.name == "handedness":
+        return "give the controller an estimate with the camera's handedness"
+    if c.name == "integral_gain_bound":
+        return "lower k3 or raise k1"
+    if c.name == "velocity_gain_bound":
+        return "raise k2 or lower k1"
+    if c.name == "positivity":
+        return "a, k1, k2 must be positive and k3 non-negative"
+    del ctx
+    return ""
+
+
+def _value_text(c) -> str:
+    if c.name == "sampled_data_stable":
+        return f"ρ = {c.value:.6f} < 1"
+    if c.name == "handedness":
+        return f"estimate {fmt(c.value, '±')} = camera {fmt(c.threshold, '±')}"
+    if c.name == "region_of_attraction":
+        if c.gating:
+            return f"{fmt(c.value, 'px', 3)} ≥ {fmt(c.threshold, 'px', 3)} required"
+        return f"initial error up to {fmt(c.value, 'px', 3)}"
+    if c.name == "continuous_loop_stable":
+        return f"h = {fmt(c.value, 'px/m', 4)} > {fmt(c.threshold, 'px/m', 4)}"
+    return f"{fmt(c.value, c.units)} {_RELATION[c.relation]} {fmt(c.threshold, c.units)}"
+
+
+def _mm(p) -> str:
+    return "(" + ", ".join(fmt(1e3 * float(x), "", 4) for x in p) + ") mm"
+
+
+def _px(p) -> str:
+    return "(" + ", ".join(f"{float(x):.1f}".replace("-", "−") for x in p) + ") px"
+
+
 def format_certificate(cert) -> str:
-    i = cert.info
-    g = i.get("gains", {})
+    """The certificate as aligned text with units (what ``vservo check`` prints)."""
+    ctx, an, g, s = cert.context, cert.analysis, cert.gains, cert.context.schedule
+    t, e = ctx.true_camera, ctx.estimate_camera
+    ms = 1e3
     lines = [
         f"IBVS-PID stability certificate: {'CERTIFIED' if cert.certified else 'NOT CERTIFIED'}",
-        f"  gains: a = {_fmt(g.get('a'))} 1/s, k1 = {_fmt(g.get('k1'))} N·s²/px, "
-        f"k2 = {_fmt(g.get('k2'))} N·s⁴/px, k3 = {_fmt(g.get('k3'))} N·s/px",
-        f"  region: {i.get('n_points')} points; M eigenvalues in [{_fmt(i.get('lambda_min_M_kg'))}, "
-        f"{_fmt(i.get('lambda_max_M_kg'))}] kg; Coriolis bound k_c = {_fmt(i.get('coriolis_bound_kc'))}",
-        f"  camera: h = {_fmt(i.get('h_true_px_per_m'))} px/m (estimate {_fmt(i.get('h_estimate_px_per_m'))}, "
-        f"ratio {_fmt(i.get('scale_ratio_estimate_over_true'))}); rotation error "
-        f"{_fmt(i.get('rotation_error_deg'))}°; handedness true {i.get('handedness_true')}, "
-        f"estimate {i.get('handedness_estimate')}",
-        f"  timing: control {_fmt(1e3 * i.get('control_dt_s', math.nan))} ms, frames "
-        f"{_fmt(i.get('frame_rate_hz'))} Hz, latency {_fmt(1e3 * i.get('latency_s', math.nan))} ms "
-        f"({_fmt(i.get('latency_frames'))} frames), lead filter '{i.get('discretization')}'",
-        f"  λM/h = {_fmt(i.get('lambda_max_over_h'))} kg·m/px; Lyapunov conditions need h ≥ "
-        f"{_fmt(i.get('h_min_lyapunov_px_per_m'))} px/m (paper's worst-case form: "
-        f"{_fmt(i.get('h_min_paper_worst_case_px_per_m'))})",
-        "  conditions:",
+        f"  gains        a = {fmt(g.a, '1/s')}, k1 = {fmt(g.k1, 'N·s²/px')}, k2 = {fmt(g.k2, 'N·s⁴/px')}, "
+        f"k3 = {fmt(g.k3, 'N·s/px')}",
+        f"  region       {len(ctx.region_points_m)} points; M eigenvalues {ctx.lambda_min_M_kg:.4f}–"
+        f"{ctx.lambda_max_M_kg:.4f} kg; Coriolis bound k_c = {fmt(ctx.coriolis_bound_kc, 'kg/m', 3)}; "
+        f"half-width {ctx.region_halfwidth_px:.1f} px",
+        f"  camera       h = {fmt(t.h_px_per_m, 'px/m')} (estimate {fmt(e.h_px_per_m, 'px/m')}); rotation error "
+        f"{ctx.rotation_error_deg:.1f}°; handedness {t.handedness:+d} (estimate {e.handedness:+d})",
+        f"  timing       control {fmt(ms * s.control_dt_s, 'ms', 3)}; frames {fmt(1 / s.frame_period_s, 'Hz', 4)} "
+        f"({fmt(ms * s.frame_period_s, 'ms', 3)}); exposure {fmt(ms * s.exposure_s, 'ms', 3)} "
+        f"({s.blur_samples} samples); latency {fmt(ms * s.latency_s, 'ms', 3)} "
+        f"({fmt(s.latency_s / s.frame_period_s, '', 3)} frames); tick {fmt(ms * s.physics_dt_s, 'ms', 3)}; "
+        f"lead filter {ctx.discretization}",
+        "  conditions (the verdict)",
     ]
-    for name, c in cert.conditions.items():
-        mark = "PASS" if c["pass"] else "FAIL"
-        rel = "<" if c["kind"] == "sampled" else ">"
-        if c["kind"] == "camera":
-            rel = "=="
-        if c["kind"] == "info":  # reported, not required (no error to cover was asked for)
-            lines.append(f"    [INFO] {name}: {_fmt(c['value'])}  — {c['description']}")
+    width = max(len(c.name) for c in cert.conditions)
+    beside = [c for c in cert.conditions if not c.gating]
+    for c in [c for c in cert.conditions if c.gating] + beside:
+        if c is beside[0] if beside else False:
+            lines.append("  beside the verdict")
+        mark = ("PASS" if c.passed else "FAIL") if c.gating else "INFO"
+        lines.append(f"    [{mark}] {c.name:<{width}}  {_value_text(c)}")
+        pad = " " * (11 + width)
+        if c.name == "sampled_data_stable":
+            d = c.details
+            lines.append(f"{pad}worst at {_mm(d.worst_point_m)}, {_px(d.worst_point_px)} in the image; "
+                         f"slowest mode τ = {fmt(d.slowest_time_constant_s, 's', 3)}; ρ with k3 = 0: "
+                         f"{d.radius_without_integral:.6f}; over {fmt(ms * d.hyperperiod_s, 'ms', 3)}")
+        if c.name == "region_of_attraction" and c.details is not None:
+            lines.append(f"{pad}image excursion inside the level set ≤ {fmt(c.details.excursion_bound_px, 'px', 3)};"
+                         f" without the region cap {fmt(c.details.max_initial_error_unbounded_px, 'px', 3)}")
+        if c.name == "continuous_loop_stable":
+            lines.append(f"{pad}needs k3 < 2a³k2 = {fmt(an.k3_max_continuous, 'N·s/px', 3)}; the Lyapunov "
+                         f"conditions need h ≥ {fmt(an.h_min_lyapunov_px_per_m, 'px/m', 4)} (the paper's "
+                         f"worst-case form {fmt(an.h_min_paper_worst_case_px_per_m, 'px/m', 4)})")
+            lines.append(f"{pad}the paper's conditions are sufficient, not necessary, and stricter: they "
+                         f"certify {100 * an.lyapunov_share_of_stable_plane:.0f} % of the stable k1 × k2 plane")
+            lines.append(f"{pad}(k1, k2 ÷/× 100 around these gains); runs are gated on them and on the sampled loop")
+        if c.gating and not c.passed:
+            sh = c.shortfall
+            extra = "" if sh is None or c.kind == "camera" else f"short by {fmt(sh, c.units, 3)}; "
+            if c.search is not None:
+                extra += _a_text(c.search) + "; "
+            lines.append(f"{pad}{extra}{_hint(c, cert)}")
+    if not cert.certified and an.search_ran:
+        if an.a_certified_intervals:
+            iv = ", ".join(_interval(lo, hi) for lo, hi in an.a_certified_intervals)
+            lines.append(f"  a certifying everything (other gains fixed): {iv}")
         else:
-            lines.append(f"    [{mark}] {name}: {_fmt(c['value'])} {rel} {_fmt(c['threshold'])}  — "
-                         f"{c['description']}")
-        if name == "sampled_data_stable":
-            lines[-1] = lines[-1].replace(f"{_fmt(c['value'])} <", f"{c['value']:.8g} <", 1)
-            lines.append(f"           margin 1 − ρ = {_fmt(c.get('margin'))} over {_fmt(c.get('hyperperiod_s'))} s; "
-                         f"slowest mode τ = {_fmt(c.get('slowest_time_constant_s'))} s; "
-                         f"ρ with k3 = 0: {c.get('radius_without_integral', float('nan')):.6g} "
-                         f"(worst at {c.get('worst_point_m')})")
-        if name == "region_of_attraction":
-            lines.append(f"           image excursion inside the level set ≤ {_fmt(c.get('excursion_bound_px'))} px; "
-                         f"without the region cap {_fmt(c.get('max_initial_error_unbounded_px'))} px")
-        if not c["pass"]:
-            extra = f"           short by {_fmt(c.get('shortfall'))}"
-            if "smallest_a" in c or "largest_a" in c:
-                if c.get("smallest_a") is not None:
-                    extra += f"; smallest passing a ≈ {_fmt(c['smallest_a'])} 1/s"
-                if c.get("largest_a") is not None:
-                    extra += f"; passes for a < {_fmt(c['largest_a'])} 1/s"
-                extra += f" ({c.get('a_note', '')})"
-            lines.append(extra)
-    if not cert.certified and "smallest_a_certified" in i:
-        lines.append(f"  smallest a certifying everything (other gains fixed): {_fmt(i['smallest_a_certified'])}")
+            hints = "; ".join(h for h in dict.fromkeys(_hint(c, cert) for c in cert.conditions
+                                                        if c.gating and not c.passed) if h)
+            lines.append(f"  a certifying everything (other gains fixed): none — {hints}")
     return "\n".join(lines)
