@@ -513,7 +513,8 @@ def test_certify_controller_is_certify_with_the_controllers_settings():
                            search_a=False)
     b = certify(PAPER, ConstMass(M), grid(), cam, est, frame_period_s=4e-3, latency_s=4e-3, exposure_s=1e-3,
                 blur_samples=3, search_a=False)
-    assert a.condition("sampled_data_stable").value == pytest.approx(b.condition("sampled_data_stable").value, rel=1e-12)
+    rho_a, rho_b = a.condition("sampled_data_stable").value, b.condition("sampled_data_stable").value
+    assert rho_a == pytest.approx(rho_b, rel=1e-12)
     assert a.info["rotation_error_deg"] == pytest.approx(math.degrees(0.2))
 
 
