@@ -39,6 +39,7 @@ excursion is reported next to it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -166,8 +167,8 @@ def certify(gains: IBVSPIDGains, model, region_points, true_camera: PlanarCamera
     an = analysis(gains, ctx)
     if not certified and search_a:
         conditions, smallest, intervals = _search(gains, ctx, conditions, a_range)
-        an = Analysis(**{**an.__dict__, "smallest_a_certified": smallest, "a_certified_intervals": intervals,
-                         "search_ran": True})
+        an = dataclasses.replace(an, smallest_a_certified=smallest, a_certified_intervals=intervals,
+                                 search_ran=True)
     return Certificate(certified, conditions, gains, ctx, an)
 
 

@@ -55,7 +55,7 @@ def _a_text(search) -> str:
 
 def _hint(c, cert) -> str:
     """What else would help a failed condition."""
-    an, ctx = cert.analysis, cert.context
+    an = cert.analysis
     if c.name in ("V_positive_definite", "Vdot_negative_definite", "region_of_attraction"):
         h_min = an.h_min_lyapunov_px_per_m
         return ("a larger camera scale would help: the Lyapunov conditions need h ≥ " + fmt(h_min, "px/m", 4)
@@ -70,7 +70,6 @@ def _hint(c, cert) -> str:
         return "raise k2 or lower k1"
     if c.name == "positivity":
         return "a, k1, k2 must be positive and k3 non-negative"
-    del ctx
     return ""
 
 

@@ -584,3 +584,23 @@ def test_default_3rrr_certificate_over_the_square_region():
     assert out[1500.0].certified and out[1800.0].certified
     assert out[1800.0].condition("region_of_attraction").value > 0
     json.dumps(out[1800.0].to_dict(), allow_nan=False)
+
+
+def test_the_certificate_modules_import_no_cycle():
+    """The module-level imports among vservo.certificate* form a DAG (no module imports one that imports it)."""
+    import ast
+    import pathlib
+
+    import vservo
+    root = pathlib.Path(vservo.__file__).parent
+    deps = {}
+    for p in root.glob("certificate*.py"):
+        tree = ast.parse(p.read_text())
+        deps[p.stem] = {n.module.split(".")[-1] for n in ast.walk(tree)
+                        if isinstance(n, ast.ImportFrom) and n.module and n.module.startswith("vservo.certificate")}
+    assert {"certificate", "certificate_search", "certificate_sampled", "certificate_lyapunov"} <= set(deps)
+
+    def reaches(a, b, seen=()):
+        return any(d == b or (d not in seen and reaches(d, b, (*seen, d))) for d in deps.get(a, ()))
+    for m in deps:
+        assert not reaches(m, m), m

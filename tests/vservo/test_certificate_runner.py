@@ -4,8 +4,9 @@ A point mass (``robots.point_mass``, ``q = p``, force = task force) under IBVS-P
 camera whose frame is the mean of the blur samples' images, run by :func:`vservo.loop.run_loop`: for
 every latency (0–3 frames) the frame period just inside the certified range and the next one (0.1 ms
 longer), the growth rate of the image error in the run has the sign the certificate gives, and
-is the certificate's ``ln ρ / T_H`` within 0.2 /s (measured: within 0.01 /s but for 5.3 ms with one
-frame of latency, −0.65 against −0.48 /s, where a second mode decays nearly as slowly).
+is the certificate's ``ln ρ / T_H`` within 0.2 /s.  Measured: within 0.01 /s at 0, 2 and 3 frames of
+latency; with one frame −0.647 against −0.480 /s (5.3 ms) and +0.055 against +0.081 /s (5.4 ms), where
+a second mode decays nearly as slowly as the first within the 5 s run.
 """
 
 import math
