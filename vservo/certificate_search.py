@@ -8,6 +8,7 @@ results.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -166,15 +167,20 @@ def search_a(gains: IBVSPIDGains, ctx: LoopContext, conditions: tuple[Condition,
     def with_a(a):
         return dataclasses.replace(gains, a=float(a))
 
+    @functools.cache
     def margins(a):
         return lyapunov_margins(with_a(a), h, lm, lM)
+
+    @functools.cache
+    def sampled_ok(a):
+        return max(sampled_radii(with_a(a), ctx, pts)) < 1.0
 
     tests = {
         "V_positive_definite": lambda a: margins(a)[0] > 0,
         "Vdot_negative_definite": lambda a: margins(a)[1] > 0,
         "region_of_attraction": lambda a: req is None or _roa(with_a(a), ctx, *margins(a)).max_initial_error_px
         >= req,
-        "sampled_data_stable": lambda a: max(sampled_radii(with_a(a), ctx, pts)) < 1.0,
+        "sampled_data_stable": sampled_ok,
         "integral_gain_bound": lambda a: k1 * k1 > a * k2 * k3,
         "velocity_gain_bound": lambda a: a * a * k2 > k1,
     }
