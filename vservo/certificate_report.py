@@ -38,12 +38,12 @@ def fmt(v, units: str = "", digits: int = 4) -> str:
 
 def _interval(lo: float, hi: float, units: str = "1/s") -> str:
     if hi == math.inf:
-        return f"a > {fmt(lo, units, 3)}"
+        return f"a > {fmt(lo, units, 4)}"
     if lo <= 0.0:
-        return f"a < {fmt(hi, units, 3)}"
+        return f"a < {fmt(hi, units, 4)}"
     if hi / lo < 1.0005:
         return f"a ≈ {fmt(lo, units, 4)}"
-    return f"{fmt(lo, '', 3)}–{fmt(hi, units, 3)}"
+    return f"{fmt(lo, '', 4)}–{fmt(hi, units, 4)}"
 
 
 def _a_text(search) -> str:
@@ -77,7 +77,7 @@ def _value_text(c) -> str:
     if c.name == "sampled_data_stable":
         return f"ρ = {c.value:.6f} < 1"
     if c.name == "handedness":
-        return f"estimate {fmt(c.value, '±')} = camera {fmt(c.threshold, '±')}"
+        return f"estimate {fmt(c.value, '±')} {'=' if c.passed else '≠'} camera {fmt(c.threshold, '±')}"
     if c.name == "region_of_attraction":
         if c.gating:
             return f"{fmt(c.value, 'px', 3)} ≥ {fmt(c.threshold, 'px', 3)} required"
@@ -111,7 +111,7 @@ def format_certificate(cert) -> str:
         f"{ctx.rotation_error_deg:.1f}°; handedness {t.handedness:+d} (estimate {e.handedness:+d})",
         f"  timing       control {fmt(ms * s.control_dt_s, 'ms', 3)}; frames {fmt(1 / s.frame_period_s, 'Hz', 4)} "
         f"({fmt(ms * s.frame_period_s, 'ms', 3)}); exposure {fmt(ms * s.exposure_s, 'ms', 3)} "
-        f"({s.blur_samples} samples); latency {fmt(ms * s.latency_s, 'ms', 3)} "
+        f"({s.blur_samples} samples);\n               latency {fmt(ms * s.latency_s, 'ms', 3)} "
         f"({fmt(s.latency_s / s.frame_period_s, '', 3)} frames); tick {fmt(ms * s.physics_dt_s, 'ms', 3)}; "
         f"lead filter {ctx.discretization}",
         "  conditions (the verdict)",
@@ -123,34 +123,39 @@ def format_certificate(cert) -> str:
             lines.append("  beside the verdict")
         mark = ("PASS" if c.passed else "FAIL") if c.gating else "INFO"
         lines.append(f"    [{mark}] {c.name:<{width}}  {_value_text(c)}")
-        pad = " " * (11 + width)
+        pad = " " * (13 + width)
         if c.name == "sampled_data_stable":
             d = c.details
-            lines.append(f"{pad}worst at {_mm(d.worst_point_m)}, {_px(d.worst_point_px)} in the image; "
-                         f"slowest mode τ = {fmt(d.slowest_time_constant_s, 's', 3)}; ρ with k3 = 0: "
-                         f"{d.radius_without_integral:.6f}; over {fmt(ms * d.hyperperiod_s, 'ms', 3)}")
+            lines.append(f"{pad}worst at {_mm(d.worst_point_m)}, {_px(d.worst_point_px)} in the image; over "
+                         f"{fmt(ms * d.hyperperiod_s, 'ms', 3)}")
+            lines.append(f"{pad}slowest mode τ = {fmt(d.slowest_time_constant_s, 's', 3)}; ρ with k3 = 0: "
+                         f"{d.radius_without_integral:.6f}")
         if c.name == "region_of_attraction" and c.details is not None:
             lines.append(f"{pad}image excursion inside the level set ≤ {fmt(c.details.excursion_bound_px, 'px', 3)};"
                          f" without the region cap {fmt(c.details.max_initial_error_unbounded_px, 'px', 3)}")
         if c.name == "continuous_loop_stable":
-            lines.append(f"{pad}needs k3 < 2a³k2 = {fmt(an.k3_max_continuous, 'N·s/px', 3)}; the Lyapunov "
-                         f"conditions need h ≥ {fmt(an.h_min_lyapunov_px_per_m, 'px/m', 4)} (the paper's "
-                         f"worst-case form {fmt(an.h_min_paper_worst_case_px_per_m, 'px/m', 4)})")
-            lines.append(f"{pad}the paper's conditions are sufficient, not necessary, and stricter: they "
-                         f"certify {100 * an.lyapunov_share_of_stable_plane:.0f} % of the stable k1 × k2 plane")
-            lines.append(f"{pad}(k1, k2 ÷/× 100 around these gains); runs are gated on them and on the sampled loop")
+            lines.append(f"{pad}and k3 < 2a³k2 = {fmt(an.k3_max_continuous, 'N·s/px', 3)}; the Lyapunov conditions "
+                         f"need h ≥ {fmt(an.h_min_lyapunov_px_per_m, 'px/m', 4)}")
+            lines.append(f"{pad}(the paper's worst-case form: {fmt(an.h_min_paper_worst_case_px_per_m, 'px/m', 4)})")
+            lines.append(f"{pad}the paper's conditions are sufficient, not necessary, and stricter: they certify "
+                         f"{100 * an.lyapunov_share_of_stable_plane:.0f} %")
+            lines.append(f"{pad}of the stable k1 × k2 plane (k1, k2 ÷/× 100 around these gains); runs are gated on")
+            lines.append(f"{pad}them and on the sampled loop")
         if c.gating and not c.passed:
             sh = c.shortfall
-            extra = "" if sh is None or c.kind == "camera" else f"short by {fmt(sh, c.units, 3)}; "
+            if sh is not None and c.kind != "camera":
+                lines.append(f"{pad}short by {fmt(sh, c.units, 3)}")
             if c.search is not None:
-                extra += _a_text(c.search) + "; "
-            lines.append(f"{pad}{extra}{_hint(c, cert)}")
+                lines.append(f"{pad}{_a_text(c.search)}")
+            if _hint(c, cert):
+                lines.append(f"{pad}{_hint(c, cert)}")
     if not cert.certified and an.search_ran:
         if an.a_certified_intervals:
             iv = ", ".join(_interval(lo, hi) for lo, hi in an.a_certified_intervals)
             lines.append(f"  a certifying everything (other gains fixed): {iv}")
         else:
-            hints = "; ".join(h for h in dict.fromkeys(_hint(c, cert) for c in cert.conditions
-                                                        if c.gating and not c.passed) if h)
-            lines.append(f"  a certifying everything (other gains fixed): none — {hints}")
+            hints = [h for h in dict.fromkeys(_hint(c, cert) for c in cert.conditions if c.gating and not c.passed)
+                     if h]
+            lines.append("  a certifying everything (other gains fixed): none — what else would help:")
+            lines += [f"    - {h}" for h in hints]
     return "\n".join(lines)

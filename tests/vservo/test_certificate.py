@@ -556,7 +556,7 @@ def test_the_passing_interval_of_a_and_none():
     assert 110 < lo < 130 < hi < 150
     text = str(c)
     assert "worst at (" in text and ") mm" in text and ") px" in text
-    assert f"a certifying everything (other gains fixed): {lo:.3g}–{hi:.3g} 1/s" in text
+    assert f"a certifying everything (other gains fixed): {lo:.4g}–{hi:.4g} 1/s" in text
     ctx = c.context
     for a, ok in ((0.99 * lo, False), (1.01 * lo, True), (0.99 * hi, True), (1.01 * hi, False)):
         g = dataclasses.replace(c.gains, a=a)
