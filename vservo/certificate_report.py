@@ -76,6 +76,10 @@ def _hint(c, cert) -> str:
 def _value_text(c) -> str:
     if c.name == "sampled_data_stable":
         return f"ρ = {c.value:.6f} < 1"
+    if c.name == "positivity":
+        return "a, k1, k2 > 0 and k3 ≥ 0" if c.passed else "some of a, k1, k2 ≤ 0 or k3 < 0"
+    if c.kind == "lyapunov" and c.units == "":
+        return f"smallest eigenvalue {fmt(c.value)} > 0 (unit-diagonal form)"
     if c.name == "handedness":
         return f"estimate {fmt(c.value, '±')} {'=' if c.passed else '≠'} camera {fmt(c.threshold, '±')}"
     if c.name == "region_of_attraction":
@@ -109,10 +113,10 @@ def format_certificate(cert) -> str:
         f"half-width {ctx.region_halfwidth_px:.1f} px",
         f"  camera       h = {fmt(t.h_px_per_m, 'px/m')} (estimate {fmt(e.h_px_per_m, 'px/m')}); rotation error "
         f"{ctx.rotation_error_deg:.1f}°; handedness {t.handedness:+d} (estimate {e.handedness:+d})",
-        f"  timing       control {fmt(ms * s.control_dt_s, 'ms', 3)}; frames {fmt(1 / s.frame_period_s, 'Hz', 4)} "
+        f"  timing       control {fmt(ms * s.control_dt_s, 'ms', 3)}; {fmt(1 / s.frame_period_s, 'frames/s', 4)} "
         f"({fmt(ms * s.frame_period_s, 'ms', 3)}); exposure {fmt(ms * s.exposure_s, 'ms', 3)} "
         f"({s.blur_samples} samples);\n               latency {fmt(ms * s.latency_s, 'ms', 3)} "
-        f"({fmt(s.latency_s / s.frame_period_s, '', 3)} frames); tick {fmt(ms * s.physics_dt_s, 'ms', 3)}; "
+        f"({fmt(s.latency_s / s.frame_period_s, '', 3)} frame periods); tick {fmt(ms * s.physics_dt_s, 'ms', 3)}; "
         f"lead filter {ctx.discretization}",
         "  conditions (the verdict)",
     ]
