@@ -1,0 +1,404 @@
+"""The documentation: self-contained, links that resolve, and the equations of docs/theory.md checked.
+
+Every equation below is typed again from ``docs/theory.md`` (not imported from the code) and compared with an
+independent reference: numpy.roots / numpy.linalg, scipy.signal, OpenCV, finite differences of the robot
+models' inverse kinematics.  Where the code implements the same equation, it is compared too.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import scipy.signal
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+OUTSIDE = ("DESIGN.md", "../shared", "seeds/")
+CODE_DIRS = ("vsbase", "vservo", "camera", "robots", "experiments", "benchmarks", "tests")
+
+
+# ----------------------------------------------------------------------------- self-contained, links
+
+
+def _hits(paths) -> list[str]:
+    out = []
+    for path in paths:
+        if path == Path(__file__).resolve():
+            continue
+        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+            if any(s in line for s in OUTSIDE):
+                out.append(f"{path.relative_to(ROOT)}:{n}: {line.strip()}")
+    return out
+
+
+def _doc_files() -> list[Path]:
+    return sorted(p for p in DOCS.rglob("*") if p.suffix in (".md", ".py", ".rst")
+                  and "_build" not in p.parts and "generated" not in p.parts)
+
+
+def test_docs_point_at_nothing_outside_the_repository():
+    """docs/ cites the papers by authors and title, never notes or files that a clone does not have."""
+    assert _doc_files(), "no documentation found"
+    hits = _hits(_doc_files())
+    assert not hits, "docs/ refers to files outside the repository:\n" + "\n".join(hits)
+
+
+@pytest.mark.xfail(strict=False, reason="the code and the README still cite notes outside the repository "
+                                        "(design-note section numbers); to be rewritten in their own words")
+def test_code_and_readme_point_at_nothing_outside_the_repository():
+    files = [ROOT / "README.md", ROOT / "pyproject.toml"]
+    for d in CODE_DIRS:
+        files += sorted((ROOT / d).rglob("*.py"))
+    hits = _hits(files)
+    assert not hits, f"{len(hits)} references to files outside the repository:\n" + "\n".join(hits)
+
+
+_LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
+
+
+def test_every_relative_link_in_docs_resolves():
+    mds = sorted(DOCS.glob("*.md")) + sorted((DOCS / "api").glob("*.md"))
+    assert (DOCS / "theory.md") in mds and (DOCS / "development.md") in mds
+    bad = []
+    n_links = 0
+    for md in mds:
+        text = re.sub(r"```.*?```", "", md.read_text(encoding="utf-8"), flags=re.S)  # not code blocks
+        for target in _LINK.findall(text):
+            if re.match(r"^[a-z][a-z0-9+.-]*:", target) or target.startswith("#"):
+                continue  # a URL, or an anchor in the same page
+            n_links += 1
+            path = (md.parent / target.split("#", 1)[0]).resolve()
+            if not path.exists() or ROOT not in path.parents:
+                bad.append(f"{md.relative_to(ROOT)}: {target}")
+    assert not bad, "links that do not resolve inside the repository:\n" + "\n".join(bad)
+    assert n_links > 0, "no relative link found: the link check would pass vacuously"
+
+
+def test_every_public_module_has_an_api_page():
+    """The API reference lists every public module of the four packages (one line per module)."""
+    listed = set()
+    for md in (DOCS / "api").glob("*.md"):
+        listed |= set(re.findall(r"^\s{3}([a-z_][\w.]*)\s*$", md.read_text(encoding="utf-8"), flags=re.M))
+    missing = []
+    for pkg in ("vsbase", "vservo", "camera", "robots"):
+        for f in sorted((ROOT / pkg).glob("*.py")):
+            name = pkg if f.stem == "__init__" else f"{pkg}.{f.stem}"
+            if not f.stem.startswith("_") or f.stem == "__init__":
+                if name not in listed:
+                    missing.append(name)
+        for sub in sorted(p for p in (ROOT / pkg).iterdir() if (p / "__init__.py").exists()):
+            if f"{pkg}.{sub.name}" not in listed:
+                missing.append(f"{pkg}.{sub.name}")
+    assert not missing, "add these modules to their package's list in docs/api/<package>.md:\n" + "\n".join(missing)
+
+
+# ----------------------------------------------------------------------------- §1 camera, handedness
+
+
+def _rot(t):
+    return np.array([[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]])
+
+
+@pytest.mark.parametrize("looking_down", [True, False])
+def test_pinhole_with_perpendicular_axis_is_the_planar_model(looking_down):
+    """X_i = h R(θ) F (X − O) + C_i with h = f/Z, A = R(θ)F, F = diag(1, det A), against cv2.projectPoints."""
+    rng = np.random.default_rng(1)
+    theta, Z, f, c = 0.7, 0.8, 900.0, np.array([63.5, 70.5])
+    Rz = cv2.Rodrigues(np.array([0.0, 0.0, theta]))[0]
+    R = Rz @ cv2.Rodrigues(np.array([math.pi, 0.0, 0.0]))[0] if looking_down else Rz
+    t = np.array([0.03, -0.02, Z])
+    K = np.array([[f, 0.0, c[0]], [0.0, f, c[1]], [0.0, 0.0, 1.0]])
+    X = rng.uniform(-0.1, 0.1, (20, 2))
+    uv = cv2.projectPoints(np.hstack([X, np.zeros((20, 1))]), cv2.Rodrigues(R)[0], t, K, None)[0].reshape(-1, 2)
+    A = R[:2, :2]
+    F = np.diag([1.0, np.sign(np.linalg.det(A))])
+    th = math.atan2(A[1, 0], A[0, 0])
+    np.testing.assert_allclose(_rot(th) @ F, A, atol=1e-12)
+    O = -np.linalg.solve(A, t[:2])          # foot of the optical axis: A O + t_xy = 0
+    model = (f / Z) * (X - O) @ (_rot(th) @ F).T + c
+    np.testing.assert_allclose(model, uv, atol=1e-9)
+    assert F[1, 1] == (-1.0 if looking_down else 1.0)   # looking down: a mirror image
+
+
+@pytest.mark.parametrize("phi", np.linspace(-3.0, 3.0, 13))
+def test_mismatched_handedness_is_a_reflection_for_every_rotation(phi):
+    """G = F̂ R(φ) F: a reflection (eigenvalues ±1) when F̂ ≠ F, a rotation by ±φ when F̂ = F."""
+    mirror, ident = np.diag([1.0, -1.0]), np.eye(2)
+    for Fh, F in ((ident, mirror), (mirror, ident)):
+        np.testing.assert_allclose(np.sort(np.linalg.eigvals(Fh @ _rot(phi) @ F).real), [-1.0, 1.0], atol=1e-12)
+    for F in (ident, mirror):
+        G = F @ _rot(phi) @ F
+        np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(G)),
+                                   np.sort_complex(np.exp([1j * phi, -1j * phi])), atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- §3 lead filter
+
+
+def _table(a, T, method):
+    """docs/theory.md §3, the table of discretisations."""
+    e = math.exp(-2 * a * T)
+    if method == "zoh":
+        return e, -a * a * (1 - e), 1.0, a * a
+    if method == "zoh_mean":
+        m = (1 - e) / (2 * a * T)
+        return e, -a * a * (1 - e), m, a * a * m
+    return (1 - a * T) / (1 + a * T), -2 * a ** 3 * T / (1 + a * T), 1 / (1 + a * T), a * a / (1 + a * T)
+
+
+@pytest.mark.parametrize("a,T", [(150.0, 1e-3), (150.0, 1 / 70), (40.0, 2e-3)])
+def test_lead_filter_discretisations(a, T):
+    from vservo.filters import lead_filter_ss
+    cont = (np.array([[-2 * a]]), np.array([[-2 * a ** 3]]), np.array([[1.0]]), np.array([[a * a]]))
+    for method, scipy_method in (("zoh", "zoh"), ("tustin", "bilinear")):
+        Phi, Gam, C, D, _ = scipy.signal.cont2discrete(cont, T, method=scipy_method)
+        np.testing.assert_allclose(_table(a, T, method), [Phi[0, 0], Gam[0, 0], C[0, 0], D[0, 0]], rtol=1e-12)
+    # zoh_mean: the mean of the continuous output over one period, input held, from a random state
+    xi0, Y = -3.0e4, 0.7
+    t = np.linspace(0.0, T, 20001)
+    _, y, _ = scipy.signal.lsim(cont, np.full_like(t, Y), t, X0=[xi0])
+    mean = np.trapezoid(y, t) / T
+    Phi, Gam, C, D = _table(a, T, "zoh_mean")
+    assert C * xi0 + D * Y == pytest.approx(mean, rel=1e-7)
+    for method in ("zoh", "zoh_mean", "tustin"):
+        ref = _table(a, T, method)
+        np.testing.assert_allclose(lead_filter_ss(a, T, method), ref, rtol=1e-12)
+        Phi, Gam, C, D = ref
+        assert D + C * Gam / (1 - Phi) == pytest.approx(0.0, abs=1e-9 * a * a)   # zero gain at z = 1
+
+
+def test_lead_filter_ramp_and_the_wrong_sign():
+    """ϑ → a r/2 for Y = r t; with +2a³Y the transfer function is a²(s + 4a)/(s + 2a) (a lag)."""
+    a, r = 150.0, 3.0
+    t = np.linspace(0.0, 0.2, 4001)
+    _, y, _ = scipy.signal.lsim(([[-2 * a]], [[-2 * a ** 3]], [[1.0]], [[a * a]]), r * t, t)
+    assert y[-1] == pytest.approx(a * r / 2, rel=1e-6)
+    num, den = scipy.signal.ss2tf([[-2 * a]], [[2 * a ** 3]], [[1.0]], [[a * a]])
+    np.testing.assert_allclose(num[0], [a * a, 4 * a ** 3], rtol=1e-12)
+    np.testing.assert_allclose(den, [1.0, 2 * a], rtol=1e-12)
+
+
+# ----------------------------------------------------------------------------- §4 torque map
+
+
+def test_pseudo_inverse_torque_map():
+    from robots import five_bar
+    from vservo.torque_map import torque_map
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        S = rng.normal(size=(3, 2)) * 10.0
+        u = rng.normal(size=2)
+        tau = S @ np.linalg.solve(S.T @ S, u)
+        np.testing.assert_allclose(S.T @ tau, u, atol=1e-12 * np.abs(u).max())
+        np.testing.assert_allclose(tau, np.linalg.pinv(S.T) @ u, rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(tau, np.linalg.lstsq(S.T, u, rcond=None)[0], rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(np.linalg.pinv(S.T), np.linalg.pinv(S).T, atol=1e-12)
+        n = np.cross(S[:, 0], S[:, 1])   # the null space of Sᵀ
+        assert np.linalg.norm(tau + 0.1 * n) ** 2 == pytest.approx(np.linalg.norm(tau) ** 2
+                                                                     + np.linalg.norm(0.1 * n) ** 2, rel=1e-9)
+        np.testing.assert_allclose(torque_map(S, u), tau, rtol=1e-10, atol=1e-14)
+    fb = five_bar()
+    q = fb.home()
+    S = fb.actuation_jacobian(q)
+    u = np.array([0.3, -1.2])
+    np.testing.assert_allclose(np.linalg.pinv(S.T) @ u, fb.jacobian(q).T @ u, rtol=1e-10)   # Jᵀ u
+    assert not np.allclose(np.linalg.pinv(S) @ u, fb.jacobian(q).T @ u, rtol=1e-3)         # pinv(S) is not it
+
+
+# ----------------------------------------------------------------------------- §5 Lyapunov, stability boundary
+
+
+def _doc_P_Q_A(a, k1, k2, k3, h, lam):
+    """docs/theory.md §5, per eigen-direction: V = xᵀPx, V̇_quad = −xᵀQx, ẋ = Ax; x = (Y, Ẋ, ϑ, Z)."""
+    P = np.array([[k1 * a * a / (2 * h), -k1 * lam / (2 * h * a * k2), 0.0, k3 * a * a / (2 * h)],
+                  [-k1 * lam / (2 * h * a * k2), lam / 2, lam / (2 * h * a), -k3 * lam / (2 * h * a * k2)],
+                  [0.0, lam / (2 * h * a), k2 / (2 * h), 0.0],
+                  [k3 * a * a / (2 * h), -k3 * lam / (2 * h * a * k2), 0.0, k1 * k3 * a / (h * k2)]])
+    Q = np.array([[(a / h) * (k1 * k1 / k2 - a * k3), k3 * lam / (2 * a * h * k2), 0.0, 0.0],
+                  [k3 * lam / (2 * a * h * k2), (a - k1 / (a * k2)) * lam, lam / h, 0.0],
+                  [0.0, lam / h, a * k2 / h, 0.0],
+                  [0.0, 0.0, 0.0, a * k3 * k3 / (h * k2)]])
+    A = np.array([[0.0, -h, 0.0, 0.0],
+                  [k1 * a * a / lam, 0.0, k2 * a * a / lam, k3 * a * a / lam],
+                  [0.0, -a * a * h, -2 * a, 0.0],
+                  [1.0, 0.0, 0.0, 0.0]])
+    return P, Q, A
+
+
+def _random_gains(rng, k3_zero=False):
+    a = 150.0 * 10 ** rng.uniform(-0.5, 0.5)
+    k1 = 3.863e-6 * 10 ** rng.uniform(-1, 1)
+    k2 = 9.66e-9 * 10 ** rng.uniform(-1, 1)
+    k3 = 0.0 if k3_zero else 5.73e-8 * 10 ** rng.uniform(-2, 2)
+    return a, k1, k2, k3, 10 ** rng.uniform(2, 3.7), rng.uniform(0.05, 0.6)
+
+
+@pytest.mark.parametrize("k3_zero", [False, True])
+def test_lyapunov_identity(k3_zero):
+    """Q = −(AᵀP + PA) for the documented P, Q, A; the certificate builds the same matrices."""
+    from vservo.certificate import closed_loop_matrix, lyapunov_matrices
+    rng = np.random.default_rng(5 + k3_zero)
+    for _ in range(50):
+        a, k1, k2, k3, h, lam = _random_gains(rng, k3_zero)
+        P, Q, A = _doc_P_Q_A(a, k1, k2, k3, h, lam)
+        n = 3 if k3 == 0.0 else 4
+        P, Q, A = P[:n, :n], Q[:n, :n], A[:n, :n]
+        D = np.diag(1.0 / np.sqrt(np.abs(np.diag(P))))   # compare in a scaling where P has a unit diagonal
+        np.testing.assert_allclose(D @ -(A.T @ P + P @ A) @ D, D @ Q @ D, atol=1e-9 * np.abs(D @ Q @ D).max())
+        Pc, Qc = lyapunov_matrices(a, k1, k2, k3, h, lam)
+        np.testing.assert_allclose(Pc, P, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(Qc, Q, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(closed_loop_matrix(a, k1, k2, k3, h, lam), A, rtol=1e-12, atol=0)
+
+
+def _doc_V(gains, h, Y, Xd, vt, Z, M):
+    """V of docs/theory.md §5 for 2-vectors and a 2×2 M."""
+    a, k1, k2, k3 = gains
+    MX = M @ Xd
+    return (k1 * a * a / (2 * h) * Y @ Y + 0.5 * Xd @ MX + k2 / (2 * h) * vt @ vt
+            + k1 * k3 * a / (h * k2) * Z @ Z - k1 / (h * a * k2) * Y @ MX + vt @ MX / (h * a)
+            - k3 / (h * a * k2) * Z @ MX + k3 * a * a / h * Y @ Z)
+
+
+def test_lyapunov_rate_with_coriolis():
+    """Along M Ẍ + C Ẋ = u with Ṁ = C + Cᵀ, dV/dt equals the documented V̇ including wᵀCᵀẊ (2-D, full M)."""
+    rng = np.random.default_rng(6)
+    resolved = 0
+    for _ in range(20):
+        a, k1, k2, k3, h, _ = _random_gains(rng)
+        B = rng.normal(size=(2, 2))
+        M = B @ B.T + 0.1 * np.eye(2)
+        C = rng.normal(size=(2, 2)) * 0.5
+        Y, Xd, vt, Z = (rng.normal(size=2) * s for s in (1.0, 0.1, 1e2, 1.0))
+
+
+        u = k1 * a * a * Y + k2 * a * a * vt + k3 * a * a * Z
+        rates = (-h * Xd, np.linalg.solve(M, u - C @ Xd), -2 * a * vt - a * a * h * Xd, Y, C + C.T)
+        state = (Y, Xd, vt, Z, M)
+        eps = 1e-7
+        up = _doc_V((a, k1, k2, k3), h, *(s + eps * r for s, r in zip(state, rates)))
+        dn = _doc_V((a, k1, k2, k3), h, *(s - eps * r for s, r in zip(state, rates)))
+        numeric = (up - dn) / (2 * eps)
+        MX = M @ Xd
+        w = -k1 / (h * a * k2) * Y + vt / (h * a) - k3 / (h * a * k2) * Z
+        terms = np.array([-(a / h) * (k1 * k1 / k2 - a * k3) * Y @ Y, -k3 / (a * h * k2) * Y @ MX,
+                          -(a - k1 / (a * k2)) * Xd @ MX, -(2 / h) * vt @ MX, -(a * k2 / h) * vt @ vt,
+                          -a * k3 * k3 / (h * k2) * Z @ Z, w @ (C.T @ Xd)])
+        tol = 1e-6 * np.abs(terms).sum()
+        assert numeric == pytest.approx(terms.sum(), abs=tol)
+        resolved += abs(terms[-1]) > 10 * tol
+    assert resolved >= 10   # the cubic Coriolis term is well above the tolerance in most samples
+
+
+def _doc_boundary(a, k1, k2, k3, h, lam) -> bool:
+    if k3 == 0.0:
+        return True
+    return k3 < 2 * a ** 3 * k2 and (h / lam) * (2 * a * k1 + k3) * (2 * a ** 3 * k2 - k3) > 8 * a * k3
+
+
+def test_exact_continuous_stability_boundary():
+    """The Routh–Hurwitz boundary of docs/theory.md §5 against numpy.roots of p(s) and eig(A)."""
+    rng = np.random.default_rng(7)
+    n_stable = n_unstable = 0
+    for i in range(1500):
+        a, k1, k2, k3, h, lam = _random_gains(rng, k3_zero=(i % 10 == 0))
+        if i % 3 == 1:   # also near 2a³k2 and beyond it
+            k3 = 2 * a ** 3 * k2 * rng.uniform(0.0, 2.0)
+        g = h * a * a / lam
+        p = [1.0, 2 * a, g * (k1 + a * a * k2), g * (2 * a * k1 + k3), 2 * a * g * k3]
+        roots = np.roots(p if k3 > 0 else p[:4])
+        if i % 10 < 2:   # p is the characteristic polynomial of the documented A
+            _, _, A = _doc_P_Q_A(a, k1, k2, k3, h, lam)
+            A = A if k3 > 0 else A[:3, :3]
+            np.testing.assert_allclose(np.poly(A), p if k3 > 0 else p[:4], rtol=1e-9, atol=1e-9 * max(p))
+        scale = np.abs(roots).max()
+        margin = -roots.real.max() / scale
+        if abs(margin) < 1e-6:
+            continue   # on the boundary within round-off
+        stable = margin > 0
+        assert stable == _doc_boundary(a, k1, k2, k3, h, lam), (a, k1, k2, k3, h, lam, roots)
+        n_stable += stable
+        n_unstable += not stable
+    assert n_stable > 150 and n_unstable > 150   # both sides sampled
+
+
+def test_computed_torque_error_dynamics():
+    """s³ + Kv s² + Kp s + Ki is Hurwitz iff Kp, Kv > 0 and 0 ≤ Ki < Kv Kp (docs/theory.md §9)."""
+    rng = np.random.default_rng(9)
+    for _ in range(500):
+        kp, kv = 10 ** rng.uniform(0, 3, 2)
+        ki = kp * kv * rng.uniform(0.0, 2.0)
+        r = np.roots([1.0, kv, kp, ki])
+        if abs(ki - kp * kv) < 1e-6 * kp * kv:
+            continue
+        assert (r.real.max() < 0) == (ki < kv * kp)
+
+
+# ----------------------------------------------------------------------------- §7, §8 robots
+
+
+def _fd_ik(ik, x, d=1e-7):
+    cols = []
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = d
+        cols.append((np.asarray(ik(x + e)) - np.asarray(ik(x - e))) / (2 * d))
+    return np.stack(cols, axis=-1)
+
+
+def test_five_bar_S_rows_and_passive_rates():
+    from robots import five_bar
+    fb = five_bar()
+    p = fb.workspace_center()
+    for dp in ([0.0, 0.0], [0.03, -0.02], [-0.04, 0.03]):
+        x = p + np.array(dp)
+        q = fb.ik(x)
+        t3, t4 = fb.passive_angles(q)
+        t2, t5 = q
+        L2, L3, L4, L5 = fb.params.L2_m, fb.params.L3_m, fb.params.L4_m, fb.params.L5_m
+        s = lambda i, j: math.sin(i - j)
+        S_doc = np.array([[math.cos(t3), math.sin(t3)] / np.float64(L2 * s(t3, t2)),
+                          [math.cos(t4), math.sin(t4)] / np.float64(L5 * s(t4, t5))])
+        np.testing.assert_allclose(S_doc, _fd_ik(lambda y, q=q: fb.ik(y, q_near=q), x), rtol=1e-6)
+        np.testing.assert_allclose(fb.actuation_jacobian(q), S_doc, rtol=1e-12)
+        w2, w5 = 0.7, -0.4
+        w3 = (L5 * s(t4, t5) * w5 - L2 * s(t4, t2) * w2) / (L3 * s(t4, t3))
+        w4 = (L2 * s(t3, t2) * w2 - L5 * s(t3, t5) * w5) / (L4 * s(t3, t4))
+        np.testing.assert_allclose(fb.passive_rates(q, [w2, w5]), [w3, w4], rtol=1e-12)
+        # the loop closes at first order: B + L3 e3 and D + L4 e4 move alike
+        vB = L2 * w2 * np.array([-math.sin(t2), math.cos(t2)]) + L3 * w3 * np.array([-math.sin(t3), math.cos(t3)])
+        vD = L5 * w5 * np.array([-math.sin(t5), math.cos(t5)]) + L4 * w4 * np.array([-math.sin(t4), math.cos(t4)])
+        np.testing.assert_allclose(vB, vD, atol=1e-12)
+
+
+def test_three_rrr_S_W_and_kinetic_energy():
+    from robots import three_rrr
+    r = three_rrr()
+    L = r.params.L_m
+    l, b, g = r.params.arm_constants
+    c = r.workspace_center()
+    np.testing.assert_allclose(np.linalg.eigvalsh(r.task_mass_matrix(c)), [0.227, 0.227], rtol=1e-2)
+    rng = np.random.default_rng(8)
+    for dx in ([0.0, 0.0], [0.03, -0.02], [-0.04, 0.04]):
+        x = c + np.array(dx)
+        q, al = r.ik(x)
+        e = lambda t: np.array([math.cos(t), math.sin(t)])
+        S_doc = np.array([e(q[i] + al[i]) / (L * math.sin(al[i])) for i in range(3)])
+        A_doc = np.array([-(e(q[i]) + e(q[i] + al[i])) / (L * math.sin(al[i])) for i in range(3)])
+        np.testing.assert_allclose(S_doc, _fd_ik(lambda y, q=q: r.ik(y, q_near=q)[0], x), rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(A_doc, _fd_ik(lambda y: r.ik(y)[1], x), rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(r.S(q, al), S_doc, rtol=1e-12)
+        np.testing.assert_allclose(r.W(x), np.vstack([S_doc, A_doc]), rtol=1e-12, atol=1e-12)
+        v = rng.normal(size=2) * 0.1
+        ke = 0.0
+        for i in range(3):
+            ca = math.cos(al[i])
+            Mb = np.array([[l + 2 * b * ca, g + b * ca], [g + b * ca, g]])
+            qd = np.array([S_doc[i] @ v, A_doc[i] @ v])
+            ke += 0.5 * qd @ Mb @ qd
+        assert 0.5 * v @ r.task_mass_matrix(x) @ v == pytest.approx(ke, rel=1e-12)
