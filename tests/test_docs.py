@@ -14,6 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+import scipy.integrate
 import scipy.signal
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -162,7 +163,7 @@ def test_lead_filter_discretisations(a, T):
     xi0, Y = -3.0e4, 0.7
     t = np.linspace(0.0, T, 20001)
     _, y, _ = scipy.signal.lsim(cont, np.full_like(t, Y), t, X0=[xi0])
-    mean = np.trapezoid(y, t) / T
+    mean = scipy.integrate.trapezoid(y, t) / T
     Phi, Gam, C, D = _table(a, T, "zoh_mean")
     assert C * xi0 + D * Y == pytest.approx(mean, rel=1e-7)
     for method in ("zoh", "zoh_mean", "tustin"):
