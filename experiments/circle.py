@@ -26,21 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
-import robots
-from experiments.config import check_common
+from experiments.config import CTCConfig, check_common, check_kind, robot_model
 from experiments.metrics import circle_metrics
 from robots import FiveBarParams
 from vsbase.errors import ParameterError, SingularConfiguration, UnreachablePoint
 from vsbase.params import check_choice, check_finite, check_nonnegative, check_positive, check_range
-from vservo.ctc import (
-    EXPERIMENTAL_GAINS,
-    SIMULATION_GAINS,
-    ComputedTorque,
-    CTCGains,
-    DesiredJointMotion,
-    JointPID,
-    JointPIDGains,
-)
+from vservo import registry
+from vservo.ctc import EXPERIMENTAL_GAINS, SIMULATION_GAINS, DesiredJointMotion
 from vservo.experiment import Experiment, Setup
 from vservo.loop import LoopOptions, RunResult
 from vservo.references import CartesianCircle, CartesianCircleParams
@@ -69,32 +61,18 @@ class TrajectoryConfig:
 
 
 @dataclass(frozen=True)
-class CTCConfig:
-    """Joint-space law and gains (``law = "pid"``: joint PID without the model, for comparison)."""
-
-    law: str = "ctc"
-    kp: float | None = None
-    kv: float | None = None
-    ki: float | None = None
-
-    def __post_init__(self) -> None:
-        check_choice("controller.law", self.law, ("ctc", "pid"))
-        for name in ("kp", "kv"):
-            if getattr(self, name) is not None:
-                check_positive(f"controller.{name}", getattr(self, name))
-        if self.ki is not None:
-            check_nonnegative("controller.ki", self.ki)
-
-
-@dataclass(frozen=True)
 class CircleRobotConfig:
-    """Joint friction of the five-bar (ours: the seed measures none); ``friction`` unset: by start."""
+    """Joint friction of the five-bar (ours: the seed measures none); ``friction`` unset: by start.
 
+    ``kind`` names the registered robot (its parameters are the ``model`` table)."""
+
+    kind: str = "five_bar"
     friction: bool | None = None
     viscous_Nms: float = 0.01
     coulomb_Nm: float = 0.02
 
     def __post_init__(self) -> None:
+        check_kind(self.kind)
         check_nonnegative("robot.viscous_Nms", self.viscous_Nms)
         check_nonnegative("robot.coulomb_Nm", self.coulomb_Nm)
 
@@ -137,6 +115,10 @@ class CircleExperiment(Experiment):
                    "(period 4 s by default)")
     config_cls = CircleConfig
 
+    def config_class(self, table, sets) -> type:
+        """The configuration type for the chosen ``robot.kind`` and ``controller.law`` (joint-space laws)."""
+        return registry.config_class(self.config_cls, table, sets, inputs="joints")
+
     def finalize(self, cfg: CircleConfig) -> CircleConfig:
         preset = SIMULATION_GAINS if cfg.start == "trajectory" else EXPERIMENTAL_GAINS
         c = cfg.controller
@@ -148,29 +130,27 @@ class CircleExperiment(Experiment):
 
     def build(self, cfg: CircleConfig) -> Setup:
         cfg = self.finalize(cfg)
-        params = cfg.model
-        if cfg.robot.friction:
-            params = dataclasses.replace(params, viscous_Nms=cfg.robot.viscous_Nms, coulomb_Nm=cfg.robot.coulomb_Nm)
-        model = robots.five_bar(params)
+        law = registry.controller(cfg.controller.law, inputs="joints")
+        model = robot_model(cfg.robot, cfg.model)
         tr = cfg.trajectory
         circle = _circle(tr)
         self._check_path(model, circle, tr)
         desired = DesiredJointMotion(model, circle, cfg.control_dt_s)
         c = cfg.controller
-        if c.law == "ctc":
-            ctrl = ComputedTorque(CTCGains(c.kp, c.kv, c.ki), model, desired, control_dt_s=cfg.control_dt_s)
-        else:
-            ctrl = JointPID(JointPIDGains(c.kp, c.kv, c.ki), model, desired, control_dt_s=cfg.control_dt_s)
+        plant = model.plant(physics_dt_s=cfg.physics_dt_s)
+        ctx = registry.ControlContext(model=model, control_dt_s=cfg.control_dt_s,
+                                      tau_max_Nm=tuple(float(t) for t in plant.tau_max_Nm),
+                                      duration_s=cfg.duration_s, desired=desired)
+        ctrl = law.build(c, ctx)
         if cfg.start == "trajectory":
             q0, qd0, _ = desired.at(0.0)
         else:
             q0, qd0 = np.array([0.0, math.pi]), np.zeros(2)
-        plant = model.plant(physics_dt_s=cfg.physics_dt_s)
         return Setup(plant=plant, controller=ctrl, sensor=None,
                      options=LoopOptions(duration_s=cfg.duration_s, control_dt_s=cfg.control_dt_s,
                                          encoder_velocity=cfg.encoder_velocity,
                                          quantize_encoders=cfg.quantize_encoders),
-                     seed=cfg.seed, robot=model.name, controller_name=f"{c.law}",
+                     seed=cfg.seed, robot=model.name, controller_name=law.name,
                      q0=np.asarray(q0), qd0=np.asarray(qd0),
                      extra={"paper": PAPER,
                             "headline": ["max_joint_error_rad", "max_joint_velocity_error_rad_s",

@@ -67,6 +67,7 @@ What a run does when something goes wrong, and what it records (``events`` in
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
@@ -81,6 +82,7 @@ from vsbase.params import (
     check_positive,
     check_range,
 )
+from vservo import registry
 from vservo.filters import METHODS
 from vservo.ibvs import POLICIES
 from vservo.references import SquareWaveParams, SquareWaveReference
@@ -89,6 +91,20 @@ from vservo.references import SquareWaveParams, SquareWaveReference
 MAX_DURATION_S = 3600.0
 #: largest seed (numpy accepts any non-negative integer; this keeps config.toml portable)
 MAX_SEED = 2**63 - 1
+
+
+def check_kind(kind: str) -> None:
+    """``robot.kind``: a name (whether it is registered is checked when the configuration is resolved)."""
+    if not isinstance(kind, str) or not kind:
+        raise ParameterError(f"robot.kind = {kind!r} is not allowed: expected the name of a registered robot "
+                             "(see `vservo list`)")
+
+
+def check_law(law: str) -> None:
+    """``controller.law``: a name (whether it is registered is checked when the configuration is resolved)."""
+    if not isinstance(law, str) or not law:
+        raise ParameterError(f"controller.law = {law!r} is not allowed: expected the name of a registered "
+                             "controller (see `vservo list`)")
 
 
 def check_common(duration_s: float, seed: int, physics_dt_s: float, control_dt_s: float) -> None:
@@ -120,6 +136,18 @@ def check_timing(physics_dt_s: float, camera: CameraConfig, faults: FaultConfig 
         check_multiple("camera.exposure_s", camera.exposure_s, physics_dt_s)
     if faults is not None and faults.latency_jitter_s > 0.0:
         check_multiple("faults.latency_jitter_s", faults.latency_jitter_s, physics_dt_s)
+
+
+def robot_model(robot_cfg, params):
+    """The model of the registered robot ``robot_cfg.kind`` with ``params``; with ``robot.friction`` on,
+    its joint friction is ``robot``'s (the parameter set must have ``viscous_Nms`` and ``coulomb_Nm``)."""
+    if robot_cfg.friction:
+        names = {f.name for f in dataclasses.fields(params)}
+        if not {"viscous_Nms", "coulomb_Nm"} <= names:
+            raise ParameterError(f"robot.friction = true is not allowed with robot.kind = {robot_cfg.kind!r}: "
+                                 "its parameters (the model table) have no viscous_Nms and coulomb_Nm")
+        params = dataclasses.replace(params, viscous_Nms=robot_cfg.viscous_Nms, coulomb_Nm=robot_cfg.coulomb_Nm)
+    return registry.robot(robot_cfg.kind).model(params)
 
 
 @contextlib.contextmanager
@@ -240,9 +268,11 @@ class IBVSConfig:
     ``integral = false`` (or ``k3 = 0``) removes the integral action.
     ``invalid_policy`` (``hold``, ``decay``, ``stop``), ``decay_tau_s`` [s] and
     ``lost_timeout_s`` [s]: what the law does without a valid measurement (the
-    module's fault policies).
+    module's fault policies).  ``law`` names the registered controller
+    (:mod:`vservo.registry`): another law brings its own table.
     """
 
+    law: str = "ibvs_pid"
     a: float = 150.0
     k1: float = 3.863e-6
     k2: float = 9.66e-9
@@ -256,6 +286,7 @@ class IBVSConfig:
     discretization: str = "zoh_mean"
 
     def __post_init__(self) -> None:
+        check_law(self.law)
         for name in ("a", "k1", "k2"):
             check_positive(f"controller.{name}", getattr(self, name))
         check_nonnegative("controller.k3", self.k3)
@@ -263,6 +294,24 @@ class IBVSConfig:
         check_range("controller.lost_timeout_s", self.lost_timeout_s, 0.0, MAX_DURATION_S, lo_open=True)
         check_range("controller.decay_tau_s", self.decay_tau_s, 0.0, MAX_DURATION_S, lo_open=True)
         check_choice("controller.discretization", self.discretization, METHODS)
+
+
+@dataclass(frozen=True)
+class CTCConfig:
+    """Joint-space law and gains (``law = "pid"``: joint PID without the model, for comparison)."""
+
+    law: str = "ctc"  #: a registered joint-space law (``ctc``, ``pid``, or one of yours)
+    kp: float | None = None
+    kv: float | None = None
+    ki: float | None = None
+
+    def __post_init__(self) -> None:
+        check_law(self.law)
+        for name in ("kp", "kv"):
+            if getattr(self, name) is not None:
+                check_positive(f"controller.{name}", getattr(self, name))
+        if self.ki is not None:
+            check_nonnegative("controller.ki", self.ki)
 
 
 @dataclass(frozen=True)
@@ -301,9 +350,11 @@ class RobotConfig:
     Friction ``τ_f = b·ω + c·tanh(ω/ω_s)`` acts on the active joints when
     ``friction`` is on; ``disturbance_N`` [N] (world frame) acts on the
     end-effector from t = 0 when ``disturbance`` is on.  The magnitudes are
-    ours: neither seed gives them.
+    ours: neither seed gives them.  ``kind`` names the registered robot
+    (:mod:`vservo.registry`; its parameters are the ``model`` table).
     """
 
+    kind: str = "three_rrr"
     friction: bool = False
     viscous_Nms: float = 0.002
     coulomb_Nm: float = 0.005
@@ -311,6 +362,7 @@ class RobotConfig:
     disturbance_N: tuple[float, float] = (0.5, -0.3)
 
     def __post_init__(self) -> None:
+        check_kind(self.kind)
         check_nonnegative("robot.viscous_Nms", self.viscous_Nms)
         check_nonnegative("robot.coulomb_Nm", self.coulomb_Nm)
         for i, f in enumerate(self.disturbance_N):

@@ -20,13 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-import robots
 from camera import Tracker, TrackerParams, open_source, track_source, write_features_csv
 from experiments.config import SquareReferenceConfig
 from vsbase.errors import ParameterError, VServoError
 from vsbase.measurement import Measurement
 from vsbase.params import check_choice, check_int, check_nonnegative, check_positive, check_range
 from vsbase.planar import PlanarCamera
+from vservo import registry
 from vservo.experiment import Experiment
 from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
 from vservo.runlog import RunLog
@@ -48,7 +48,8 @@ class ReplayControllerConfig:
     latency_s: float = 0.0  #: capture-to-controller delay [s] each frame is delivered with
 
     def __post_init__(self) -> None:
-        check_choice("controller.robot", self.robot, ("none", "three_rrr", "five_bar"))
+        if self.robot != "none":
+            registry.robot(self.robot, "controller.robot")  # a registered robot, or ParameterError naming it
         check_range("controller.latency_s", self.latency_s, 0.0, 10.0)
         for name in ("a", "k1", "k2"):
             check_positive(f"controller.{name}", getattr(self, name))
@@ -113,7 +114,7 @@ class ReplayExperiment(Experiment):
             log.to_csv(out / "controller_log.csv")
             from experiments import plots  # matplotlib is imported only when figures are drawn
             files += ["controller_log.csv", plots.torques(log, out, title="Torques the law would command").name]
-            n = 3 if cfg.controller.robot == "three_rrr" else 2
+            n = sum(1 for c in log.columns if c.startswith("tau") and c[3:].isdigit())
             summary["max_abs_torque_Nm"] = [float(np.nanmax(np.abs(log[f"tau{i + 1}"]))) for i in range(n)]
             summary["headline"].append("max_abs_torque_Nm")
         summary["files"] = files
@@ -122,7 +123,7 @@ class ReplayExperiment(Experiment):
 
     def _open_loop(self, cfg: ReplayConfig, table, size, truth) -> RunLog:
         c, r = cfg.controller, cfg.reference
-        model = robots.three_rrr() if c.robot == "three_rrr" else robots.five_bar()
+        model = registry.robot(c.robot, "controller.robot").model()
         w, h = size
         center = ((w - 1) / 2.0, (h - 1) / 2.0)
         est = PlanarCamera(h_px_per_m=1.0, theta_rad=math.radians(c.rotation_deg), handedness=c.handedness,

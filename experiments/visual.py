@@ -7,14 +7,12 @@ integral action and gravity compensation matter.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-import robots
 from camera import TrackerParams
 from experiments.config import (
     CameraConfig,
@@ -25,14 +23,14 @@ from experiments.config import (
     check_common,
     check_timing,
     config_keys,
+    robot_model,
 )
 from experiments.metrics import square_metrics
 from experiments.scene import CameraVideo, SceneSensor, estimate_of, make_camera, make_sensor
 from robots import FiveBarParams, ThreeRRRParams
 from vsbase.errors import ConfigurationRefused, ParameterError, SingularConfiguration, UnreachablePoint
-from vservo.certificate import certify
+from vservo import registry
 from vservo.experiment import Experiment, Setup
-from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
 from vservo.loop import LoopOptions, RunResult
 from vservo.timing import Schedule
 
@@ -59,7 +57,7 @@ class SquareConfig:
     reference: SquareReferenceConfig = SquareReferenceConfig()
     robot: RobotConfig = RobotConfig()
     faults: FaultConfig = FaultConfig()
-    model: ThreeRRRParams = ThreeRRRParams()  #: the robot's parameter set (DESIGN.md §3 defaults)
+    model: ThreeRRRParams = ThreeRRRParams()  #: the parameters of ``robot.kind`` (DESIGN.md §3 defaults)
 
     def __post_init__(self) -> None:
         check_common(self.duration_s, self.seed, self.physics_dt_s, self.control_dt_s)
@@ -71,14 +69,8 @@ class SquareFiveBarConfig(SquareConfig):
     """Configuration of ``vservo run square-fivebar`` (gravity compensation on by default)."""
 
     controller: IBVSConfig = IBVSConfig(gravity_compensation=True)
+    robot: RobotConfig = RobotConfig(kind="five_bar")
     model: FiveBarParams = FiveBarParams()  #: seed 000's Tables 1 and 2
-
-
-def _model(params, robot_cfg: RobotConfig):
-    """The robot model of ``params``; with ``robot.friction`` on, its friction is ``robot``'s."""
-    if robot_cfg.friction:
-        params = dataclasses.replace(params, viscous_Nms=robot_cfg.viscous_Nms, coulomb_Nm=robot_cfg.coulomb_Nm)
-    return robots.three_rrr(params) if isinstance(params, ThreeRRRParams) else robots.five_bar(params)
 
 
 def _region(planar, center_px, half_px: float, n: int = 5) -> tuple[np.ndarray, np.ndarray]:
@@ -143,8 +135,13 @@ class SquareExperiment(Experiment):
                    "references at 0.2 Hz")
     config_cls = SquareConfig
 
+    def config_class(self, table, sets) -> type:
+        """The configuration type for the chosen ``robot.kind`` and ``controller.law`` (image-feature laws)."""
+        return registry.config_class(self.config_cls, table, sets, inputs="features")
+
     def build(self, cfg: SquareConfig) -> Setup:
-        model = _model(cfg.model, cfg.robot)
+        law = registry.controller(cfg.controller.law, inputs="features")
+        model = robot_model(cfg.robot, cfg.model)
         p0 = model.workspace_center()
         q0 = model.home()
         plant = model.plant(physics_dt_s=cfg.physics_dt_s,
@@ -153,8 +150,6 @@ class SquareExperiment(Experiment):
             cam = make_camera(cfg.camera, p0)
         true_planar = cam.planar()
         est = estimate_of(true_planar, cfg.camera)
-        c = cfg.controller
-        gains = IBVSPIDGains(a=c.a, k1=c.k1, k2=c.k2, k3=c.k3 if c.integral else 0.0)
         r = cfg.reference
         center = np.asarray(true_planar.c_px)
         img_pts, world_pts = _region(true_planar, center, r.amplitude_px + 2.0)
@@ -164,26 +159,21 @@ class SquareExperiment(Experiment):
         with config_keys(_KEYS):  # the runner's schedule, checked now rather than after the files are opened
             Schedule(cfg.physics_dt_s, cfg.control_dt_s, cfg.duration_s, frame_period, cfg.camera.exposure_s,
                      cfg.camera.latency_s, cfg.camera.blur_samples)
+        ctx = registry.ControlContext(
+            model=model, control_dt_s=cfg.control_dt_s, tau_max_Nm=tuple(float(t) for t in plant.tau_max_Nm),
+            duration_s=cfg.duration_s, frame_period_s=frame_period,
+            latency_s=cfg.camera.latency_s + 0.5 * cfg.camera.exposure_s, camera_estimate=est,
+            true_camera=true_planar, reference=r.build(center, cfg.control_dt_s), region_W_m=world_pts)
         timing = (f"camera.fps = {cfg.camera.fps!r}, camera.latency_frames = {cfg.camera.latency_frames!r}, "
                   f"control_dt_s = {cfg.control_dt_s!r}")
         with config_keys({}, f"{timing}: the stability certificate cannot analyse this timing"):
-            cert = certify(gains, model, world_pts, true_planar, est, frame_period_s=frame_period,
-                           latency_s=cfg.camera.latency_s + 0.5 * cfg.camera.exposure_s,
-                           control_dt_s=cfg.control_dt_s, discretization=c.discretization,
-                           gravity_compensation=c.gravity_compensation)
-        ref = r.build(center, cfg.control_dt_s)
-        options = IBVSPIDOptions(discretization=c.discretization, invalid_policy=c.invalid_policy,
-                                 lost_timeout_s=c.lost_timeout_s, decay_tau_s=c.decay_tau_s,
-                                 anti_windup=c.anti_windup,
-                                 tau_max_Nm=tuple(float(t) for t in plant.tau_max_Nm),
-                                 gravity_compensation=c.gravity_compensation)
+            cert = law.certificate(cfg.controller, ctx)
         if est.handedness != true_planar.handedness:  # never run, even --uncertified: it always diverges
             raise ConfigurationRefused(
                 f"camera.handedness_error = true: the controller assumes image handedness {est.handedness} "
                 f"but the camera's is {true_planar.handedness}; with a mirrored R̂ the IBVS loop diverges for "
                 "every rotation estimate (DESIGN.md §2)", certificate=cert)
-        ctrl = IBVSPID(gains, model, est, ref, control_dt_s=cfg.control_dt_s, frame_period_s=frame_period,
-                       options=options, true_camera=true_planar)
+        ctrl = law.build(cfg.controller, ctx)
         with config_keys(_KEYS, "camera/faults"):
             sensor = make_sensor(cam, cfg.camera, cfg.faults)
         notes = []
@@ -194,29 +184,31 @@ class SquareExperiment(Experiment):
         if f.occlusion_duration_s > 0.0 and f.occlusion_start_s >= cfg.duration_s:
             notes.append(f"faults.occlusion_start_s = {f.occlusion_start_s:g} s is after the end of the run "
                          f"(duration_s = {cfg.duration_s:g} s): no occlusion happens")
-        if gains.k3 > 0:
-            tau_i = gains.k1 / gains.k3  # the slow closed-loop pole is at about -k3/k1
-            removed = 100.0 * (1.0 - math.exp(-cfg.duration_s / tau_i))
-            note = (f"integral time constant k1/k3 = {tau_i:.3g} s: over the {cfg.duration_s:g} s run the "
-                    f"integral action removes about {removed:.0f} % of a constant offset")
-            if tau_i > cfg.duration_s:
-                note += " (raise controller.k3 to see it act)"
-            notes.append(note)
+        notes.extend(law.notes(cfg.controller, ctx))
+        cols = tuple(ctrl.log_columns)  # a visual law logs the reference it uses as u_ref_px, v_ref_px
+        iu, iv = (cols.index("u_ref_px"), cols.index("v_ref_px")) if {"u_ref_px", "v_ref_px"} <= set(cols) else (
+            None, None)
+
+        def reference_px() -> tuple[float, float]:
+            if iu is None:
+                return (math.nan, math.nan)
+            vals = ctrl.log_values()
+            return (vals[iu], vals[iv])
 
         def video(out_dir: Path):
-            return CameraVideo(out_dir, sensor, lambda: tuple(ctrl.log_values()[:2]))
+            return CameraVideo(out_dir, sensor, reference_px)
 
         return Setup(plant=plant, controller=ctrl, sensor=SceneSensor(sensor, plant, cfg.camera.draw_links),
                      options=LoopOptions(duration_s=cfg.duration_s, control_dt_s=cfg.control_dt_s,
                                          latency_jitter_s=f.latency_jitter_s),
-                     seed=cfg.seed, robot=model.name, controller_name="ibvs_pid", q0=q0,
+                     seed=cfg.seed, robot=model.name, controller_name=law.name, q0=q0,
                      certificate=cert, notes=notes, video=video if cfg.camera.render else None,
                      extra={"camera_planar": {"h_px_per_m": true_planar.h_px_per_m,
                                               "theta_deg": math.degrees(true_planar.theta_rad),
                                               "handedness": true_planar.handedness,
                                               "c_px": list(true_planar.c_px)},
                             "reference_center_px": center.tolist(),
-                            "integral_time_constant_s": gains.k1 / gains.k3 if gains.k3 > 0 else None,
+                            **law.summary(cfg.controller, ctx),
                             "headline": ["rise_time_s", "overshoot_pct", "settling_time_s",
                                          "steady_state_error_px", "max_error_before_switch_px",
                                          "max_abs_torque_Nm"]})
@@ -224,7 +216,8 @@ class SquareExperiment(Experiment):
     def metrics(self, cfg: SquareConfig, setup: Setup, result: RunResult) -> dict:
         log = result.log
         y = np.stack([log["u_px"], log["v_px"]], axis=1)
-        m = square_metrics(log["t_s"], y, log["valid"] > 0.5, setup.controller.reference.params)
+        ref = cfg.reference.build(setup.extra["reference_center_px"], cfg.control_dt_s)
+        m = square_metrics(log["t_s"], y, log["valid"] > 0.5, ref.params)
         n = setup.plant.n_active
         m["max_abs_torque_Nm"] = [float(np.max(np.abs(log[f"tau{i + 1}"]))) for i in range(n)]
         return m

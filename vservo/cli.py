@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    sub.add_parser("list", help="the experiments and what each does")
+    sub.add_parser("list", help="the experiments, robots and controllers, and what each does")
 
     p = sub.add_parser("run", help="run an experiment and write its results directory",
                        description="Run an experiment: writes config.toml, summary.json, log.csv, "
@@ -119,6 +119,17 @@ def _cmd_list(args) -> int:
         print(f"{name:<{width}}  {exp.description}")
     for name, reason in registry.broken().items():
         print(f"{name:<{width}}  (unavailable: {reason})")
+    from vservo import registry as components
+    robots_, laws = components.robots(), components.controllers()
+    width = max((len(n) for n in (*robots_, *laws)), default=0)
+    print("\nrobots (robot.kind):")
+    for name, entry in robots_.items():
+        print(f"  {name:<{width}}  {entry.description}")
+    print("\ncontrollers (controller.law):")
+    for name, comp in laws.items():
+        print(f"  {name:<{width}}  [{comp.inputs}] {comp.description}")
+    for name, reason in components.broken().items():
+        print(f"  {name}  (unavailable: {reason})")
     return EXIT_OK
 
 

@@ -10,6 +10,7 @@ loop, writing the run directory — lives in :mod:`vservo.session`.
 from __future__ import annotations
 
 import abc
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -19,7 +20,7 @@ import numpy as np
 
 from vsbase.errors import ParameterError, VServoError
 from vsbase.params import from_mapping, load_toml, override, parse_assignment
-from vservo.interfaces import Controller, Measurement, Plant, Sensor
+from vservo.contracts import Controller, Measurement, Plant, Sensor
 from vservo.loop import LoopOptions, RunResult
 
 
@@ -79,15 +80,24 @@ class Experiment(abc.ABC):
         Errors are ParameterError naming the dotted key (and the file, for the
         TOML file's values), with the closest valid key for an unknown one.
         """
-        cfg = self.default_config()
+        table = load_toml(config_file) if config_file is not None else {}
+        sets = dict(parse_assignment(a) for a in assignments)  # a key given twice: the last wins
+        cls = self.config_class(table, sets)
+        cfg = self.default_config() if cls is self.config_cls else cls()
         if config_file is not None:
-            table = load_toml(config_file)
             try:
-                cfg = from_mapping(self.config_cls, table, base=cfg)
+                cfg = from_mapping(cls, table, base=cfg)
             except ParameterError as exc:
                 raise type(exc)(f"config file {str(config_file)!r}: {exc}") from None
-        sets = dict(parse_assignment(a) for a in assignments)  # a key given twice: the last wins
         return self.finalize(override(cfg, sets) if sets else cfg)
+
+    def config_class(self, table: Mapping[str, Any], sets: Mapping[str, str]) -> type:
+        """The configuration type for the TOML ``table`` and ``--set`` items (default: ``config_cls``).
+
+        An experiment whose tables depend on a chosen component (``robot.kind``,
+        ``controller.law``: :func:`vservo.registry.config_class`) returns the type for that choice.
+        """
+        return self.config_cls
 
     def finalize(self, cfg: Any) -> Any:
         """Fill the values that depend on others (e.g. gains chosen by a start mode); default: as is."""
