@@ -121,6 +121,14 @@ class PointMassPlant:
     def p_WE(self) -> np.ndarray:
         return self._p.copy()
 
+    def state_lists(self) -> tuple[list, list]:
+        """``(q, qd)`` as lists of floats [m], [m/s]."""
+        return self._p.tolist(), self._v.tolist()
+
+    def p_WE_xy(self) -> tuple[float, float]:
+        """:attr:`p_WE` as two floats [m]."""
+        return float(self._p[0]), float(self._p[1])
+
     def loop_gap_m(self) -> float:
         return 0.0
 

@@ -1,57 +1,56 @@
-"""Conformance of every plant, sensor and controller of the project to ``vservo.interfaces``.
+"""Conformance of every registered robot (model and plant) and controller, and of the cameras, to
+``vservo.contracts``, through its public checkers.
 
 The runner relies on these contracts only (Gymnasium-like ``reset``/``step``):
-shapes, units, time advancing by whole physics ticks, and determinism after a
-reset.
+shapes, units, the float members against the numpy ones, the kinematics against
+finite differences, time advancing by whole physics ticks, and determinism
+after a reset.  The lists come from :mod:`vservo.registry`, not from this file:
+a robot or controller registered by an entry point is checked too.
 """
 
-import math
+import warnings
 
 import numpy as np
 import pytest
 
-import robots
 from camera import CameraSensor, PinholeCamera
 from robots.point_mass import PointMassPlant
-from vsbase.measurement import Measurement
-from vservo.ctc import ComputedTorque, CTCGains, DesiredJointMotion, JointPID, JointPIDGains
-from vservo.ibvs import IBVSPID, IBVSPIDGains
-from vservo.interfaces import Controller, Plant, Sensor
-from vservo.references import CartesianCircle, SquareWaveParams, SquareWaveReference
+from vservo import registry
+from vservo.contracts import (
+    ContractError,
+    ContractWarning,
+    Controller,
+    Plant,
+    RobotModel,
+    Sensor,
+    check_controller,
+    check_plant,
+    check_robot,
+    check_sensor,
+)
+from vservo.references import CartesianCircle, CartesianCircleParams, SquareWaveParams, SquareWaveReference
+
+ROBOTS = sorted(registry.robots())
+CONTROLLERS = sorted(registry.controllers())
 
 
-def _plants():
-    fb, tr = robots.five_bar(), robots.three_rrr()
-    return {"point_mass": (PointMassPlant(), None), "five_bar": (fb.plant(), fb.home()),
-            "three_rrr": (tr.plant(), tr.home())}
+def test_the_project_registers_its_components():
+    assert {"three_rrr", "five_bar"} <= set(ROBOTS)
+    assert {"ibvs_pid", "ctc", "pid"} <= set(CONTROLLERS)
+    assert registry.broken() == {}
 
 
-@pytest.mark.parametrize("name", ["point_mass", "five_bar", "three_rrr"])
-def test_plant_contract(name):
-    plant, q0 = _plants()[name]
-    assert isinstance(plant, Plant)
-    n = plant.n_active
-    assert plant.physics_dt_s > 0 and np.shape(plant.tau_max_Nm) == (n,)
-    assert np.shape(plant.encoder_resolution_rad) == (n,) and np.all(plant.tau_max_Nm > 0)
+@pytest.mark.parametrize("name", ROBOTS)
+def test_robot_contract(name):
+    model = registry.robot(name).model()
+    assert isinstance(model, RobotModel) and isinstance(model.plant(), Plant)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ContractWarning)  # the 3-RRR's ik still returns (active, passive)
+        check_robot(model)
 
-    def trajectory():
-        plant.reset(q0, None)
-        assert plant.t_s == 0.0
-        out = []
-        for k in range(20):
-            tau = 0.05 * np.sin(np.arange(n) + 0.3 * k) * plant.tau_max_Nm
-            plant.step(tau, 3)
-            q, qd, p = plant.q, plant.qd, plant.p_WE
-            assert q.shape == (n,) and qd.shape == (n,) and p.shape == (2,)
-            out.append(np.concatenate([q, qd, p]))
-        # time advances by whole ticks: 20 calls × 3 substeps
-        assert plant.t_s == pytest.approx(60 * plant.physics_dt_s, rel=1e-12)
-        assert 0.0 <= plant.loop_gap_m() < 1e-5  # [m]; a healthy plant closes its loops
-        return np.array(out)
 
-    a, b = trajectory(), trajectory()
-    assert np.all(np.isfinite(a))
-    np.testing.assert_array_equal(a, b)  # reset makes the plant deterministic
+def test_point_mass_plant_contract():
+    check_plant(PointMassPlant())
 
 
 def _sensors():
@@ -65,57 +64,78 @@ def _sensors():
 def test_sensor_contract(name):
     sensor = _sensors()[name]
     assert isinstance(sensor, Sensor)
-    assert sensor.frame_period_s == pytest.approx(2e-3) and sensor.blur_samples >= 1
-    assert sensor.exposure_s >= 0 and sensor.latency_s >= 0
-
-    def frames(seed):
-        sensor.reset(np.random.default_rng(seed))
-        out = []
-        for k in range(5):
-            P = np.array([[1e-3 * k, -5e-4 * k]] * 3)
-            m = sensor.capture(2e-3 * k, P)
-            assert isinstance(m, Measurement) and m.uv_px.shape == (2,) and m.t_capture_s == 2e-3 * k
-            assert m.valid and np.all(np.isfinite(m.uv_px))
-            out.append(m.uv_px.copy())
-        return np.array(out)
-
-    np.testing.assert_array_equal(frames(1), frames(1))
+    check_sensor(sensor)
 
 
-def _controllers():
-    tr, fb = robots.three_rrr(), robots.five_bar()
-    cam = PinholeCamera.looking_down((0.0, 0.0), height_m=0.5, scale_px_per_m=1800.0).planar()
-    ref = SquareWaveReference(SquareWaveParams(center_px=cam.c_px), dt_s=1e-3)
-    desired = DesiredJointMotion(fb, CartesianCircle(), 1e-3)
-    return {
-        "ibvs_three_rrr": (IBVSPID(IBVSPIDGains(), tr, cam, ref, frame_period_s=2e-3), tr.home(), 3),
-        "ibvs_five_bar": (IBVSPID(IBVSPIDGains(), fb, cam, SquareWaveReference(
-            SquareWaveParams(center_px=cam.c_px), dt_s=1e-3), frame_period_s=2e-3), fb.home(), 2),
-        "ctc": (ComputedTorque(CTCGains(), fb, desired), desired.at(0.0)[0], 2),
-        "joint_pid": (JointPID(JointPIDGains(20.0, 10.0, 0.0), fb, desired), desired.at(0.0)[0], 2),
-    }
+def _context(comp, model):
+    """The context an experiment would give ``comp`` on ``model`` (camera over its workspace centre)."""
+    p0 = model.workspace_center()
+    cam = PinholeCamera.looking_down(tuple(p0), height_m=0.5, scale_px_per_m=1800.0).planar()
+    tau = tuple(float(t) for t in model.plant().tau_max_Nm)
+    if comp.inputs == "features":
+        g = np.linspace(-18.0, 18.0, 3)
+        region = cam.to_world(np.array([[cam.c_px[0] + a, cam.c_px[1] + b] for a in g for b in g]))
+        return registry.ControlContext(
+            model=model, control_dt_s=1e-3, tau_max_Nm=tau, duration_s=1.0, frame_period_s=2e-3, latency_s=2.5e-3,
+            camera_estimate=cam, true_camera=cam, reference=SquareWaveReference(
+                SquareWaveParams(center_px=cam.c_px), dt_s=1e-3), region_W_m=region), cam.c_px
+    from vservo.ctc import DesiredJointMotion
+    circle = CartesianCircle(CartesianCircleParams(center_m=tuple(p0), diameter_m=0.01))
+    return registry.ControlContext(model=model, control_dt_s=1e-3, tau_max_Nm=tau, duration_s=1.0,
+                                   desired=DesiredJointMotion(model, circle, 1e-3)), None
 
 
-@pytest.mark.parametrize("name", ["ibvs_three_rrr", "ibvs_five_bar", "ctc", "joint_pid"])
-def test_controller_contract(name):
-    ctrl, q, n = _controllers()[name]
+def _config(comp):
+    cfg = comp.config_cls()
+    if hasattr(cfg, "kp") and getattr(cfg, "kp", 0) is None:  # the joint laws take their gains from a preset
+        import dataclasses
+        cfg = dataclasses.replace(cfg, kp=20.0, kv=10.0, ki=0.0)
+    return cfg
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+@pytest.mark.parametrize("law", CONTROLLERS)
+def test_controller_contract(law, robot_name):
+    comp = registry.controller(law)
+    model = registry.robot(robot_name).model()
+    ctx, uv = _context(comp, model)
+    if comp.inputs == "joints" and model.n_active != 2:
+        pytest.skip("the joint laws drive a non-redundant robot (n_active = 2)")
+    ctrl = comp.build(_config(comp), ctx)
     assert isinstance(ctrl, Controller)
-    assert ctrl.control_dt_s == 1e-3
-    assert all(isinstance(c, str) for c in ctrl.log_columns)
+    q = ctx.desired.at(0.0)[0] if ctx.desired is not None else model.home()
+    check_controller(ctrl, q, uv_px=None if uv is None else (uv[0] + 3.0, uv[1] - 2.0))
+    cert = comp.certificate(_config(comp), ctx)
+    assert cert is None or isinstance(cert.certified, bool) and isinstance(cert.to_dict(), dict)
 
-    def outputs():
-        ctrl.reset()
-        out = []
-        for k in range(30):
-            t = k * 1e-3
-            if k % 2 == 0:
-                uv = np.array([64.0 + 0.1 * k, 63.0 - 0.05 * k])
-                ctrl.measure(t, Measurement(t, uv, True))
-            tau = np.asarray(ctrl.step(t, np.asarray(q, float) + 1e-4 * k, np.zeros(n)))
-            assert tau.shape == (n,) and np.all(np.isfinite(tau))
-            vals = list(ctrl.log_values())
-            assert len(vals) == len(ctrl.log_columns)
-            out.append(np.concatenate([tau, [v if math.isfinite(v) else 0.0 for v in vals]]))
-        return np.array(out)
 
-    np.testing.assert_array_equal(outputs(), outputs())  # reset makes the law deterministic
+class _Broken:
+    """A plant whose fast state disagrees with its numpy state."""
+
+    def __init__(self):
+        self.inner = PointMassPlant()
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def state_lists(self):
+        q, qd = self.inner.q.tolist(), self.inner.qd.tolist()
+        return [x + 1e-9 for x in q], qd
+
+
+def test_checker_names_the_member_that_breaks_the_contract():
+    with pytest.raises(ContractError, match=r"state_lists\(\)"):
+        check_plant(_Broken())
+    model = registry.robot("five_bar").model()
+
+    class WrongJacobian:
+        def __getattr__(self, name):
+            return getattr(model, name)
+
+        def actuation_jacobian(self, q):
+            return 1.01 * model.actuation_jacobian(q)
+
+    with pytest.raises(ContractError, match="(?s)actuation_jacobian.*central difference of ik"):
+        check_robot(WrongJacobian(), check_plant_too=False)
+    with pytest.raises(ContractError, match="missing"):
+        check_controller(object(), [0.0, 0.0])
