@@ -286,7 +286,8 @@ def check_robot(model: Any, *, physics_dt_s: float = 1e-4, step_m: float = 1e-6,
         _close(model, "mass_matrix", M, M.T, 1e-9 * max(1e-12, float(np.max(np.abs(M)))), "its transpose")
         _array(model, "bias", model.bias(q, np.full(n, 0.1)), (n,))
         L = _array(model, "task_mass_matrix", model.task_mass_matrix(p), (2, 2))
-        if not (np.allclose(L, L.T, rtol=0.0, atol=1e-9 * float(np.max(np.abs(L)))) and np.all(np.linalg.eigvalsh(0.5 * (L + L.T)) > 0)):
+        symmetric = np.allclose(L, L.T, rtol=0.0, atol=1e-9 * float(np.max(np.abs(L))))
+        if not (symmetric and np.all(np.linalg.eigvalsh(0.5 * (L + L.T)) > 0)):
             raise _fail(model, "task_mass_matrix", L, "a symmetric positive definite (2, 2) matrix [kg]")
         _array(model, "task_coriolis_matrix", model.task_coriolis_matrix(p, np.array([0.01, -0.02])), (2, 2))
         _array(model, "task_gravity", model.task_gravity(p), (2,))
