@@ -1,6 +1,7 @@
 """Discrete filters of the control laws: the IBVS-PID lead filter and the reference prefilter.
 
-The lead filter (DESIGN.md §5) estimates the image velocity from image positions
+The lead filter of IBVS-PID (Trujano, Garrido, Soria, *Control visual tipo PID
+para un robot paralelo plano redundante*) estimates the image velocity from image positions
 without differentiating:
 
 .. math::
@@ -32,7 +33,7 @@ velocity impulse it applies, ``∫ k2 a² ϑ dt``, is then exactly the continuou
 law's.  Holding the start-of-period sample instead overstates the damping force
 by ``2a·dt/(1 - e)`` — 1.16× at 1 kHz (a·dt = 0.15) but 4× at 70 Hz — and with
 the paper's gains at h = 400 px/m this moves the lowest stable frame rate from
-≈ 20 Hz (zoh_mean, as DESIGN.md §5 states) to ≈ 70 Hz (zoh).
+≈ 20 Hz (zoh_mean) to ≈ 70 Hz (zoh).
 
 ``"tustin"`` — the bilinear transform (scipy's ``method="bilinear"``), for
 comparison.  At ``a·dt = 0.15`` (1 kHz, a = 150) the methods give visibly
@@ -41,9 +42,11 @@ different damping.
 Each update is ``ϑ_k = C ξ_k + D Y_k`` followed by ``ξ_{k+1} = Φ ξ_k + Γ Y_k``
 (scipy's discrete state-space convention).
 
-On the first update after :meth:`LeadFilter.reset` the state is initialised
-"at rest" (``ξ = -a² Y``, so ``ϑ = 0``) rather than at zero, which would read
-a step of ``a² Y`` (≈ 2e5 px/s² per px at a = 150) on the first frame.
+:class:`LeadFilter` is a plain LTI filter: it starts in the zero state
+(as ``scipy.signal.dlsim``), and ``reset(Y0)`` starts it at rest at ``Y0``
+(``ξ = -a² Y0`` for the ZOH methods, so ``ϑ = 0``).  The controller starts
+it at rest on its first frame and after every gap: from the zero state the
+first frame would read a step of ``a² Y`` (≈ 2e4 px/s² per px at a = 150).
 """
 
 from __future__ import annotations
@@ -53,6 +56,7 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
+from vsbase.errors import ParameterError
 from vsbase.params import check_choice, check_positive
 
 METHODS = ("zoh_mean", "zoh", "tustin")
@@ -125,7 +129,7 @@ def lead_filter_ss(a: float, dt: float, method: str = DEFAULT_METHOD) -> tuple[f
 
 
 class LeadFilter:
-    """The IBVS-PID velocity filter ``ϑ = a² s/(s+2a) · Y``, updated once per frame.
+    """The IBVS-PID velocity filter ``ϑ = a² s/(s+2a) · Y``, a plain discrete LTI filter.
 
     Parameters
     ----------
@@ -139,9 +143,17 @@ class LeadFilter:
 
     Notes
     -----
-    ``update(Y)`` returns ``ϑ_k = C ξ_k + D Y_k`` [px/s²] and then advances
-    ``ξ_{k+1} = Φ ξ_k + Γ Y_k``.  ``Y`` may have shape (2,) or (n,); the channels
-    are independent.
+    Each step returns ``ϑ_k = C ξ_k + D Y_k`` [px/s²] and then advances
+    ``ξ_{k+1} = Φ ξ_k + Γ Y_k`` (scipy's ``dlsim`` convention), independently per
+    channel.  A new filter, and one after :meth:`reset` with no argument, is in
+    the zero state ``ξ = 0`` (``dlsim(..., x0=0)``); ``reset(Y0)`` puts it at rest
+    at ``Y0``: ``ξ = Γ Y0/(1 − Φ)`` (``= −a² Y0`` for the ZOH methods), the fixed
+    point for a constant input, where ``ϑ = 0``.
+
+    There is one implementation: :meth:`step` works on plain floats (the
+    controller's per-frame path); :meth:`update` is its numpy-facing wrapper.
+    The number of channels is fixed by the first step after a reset; a later
+    step with another number of channels is an error, never a silent restart.
     """
 
     def __init__(self, a: float, dt: float, method: str = DEFAULT_METHOD):
@@ -149,51 +161,54 @@ class LeadFilter:
         self.dt = check_positive("dt", dt)
         self.method = check_choice("method", method, METHODS)
         self.Phi, self.Gamma, self.C, self.D = lead_filter_ss(self.a, self.dt, self.method)
-        self._xi: np.ndarray | None = None
-        self._x1 = 0.0
-        self._x2 = 0.0
-        self._started2 = False
+        self._x: list[float] | None = None   # None: the zero state, any number of channels
 
     @property
     def state_space(self) -> tuple[float, float, float, float]:
-        """The scalar per-channel discrete state space ``(Φ, Γ, C, D)``."""
+        """The scalar per-channel discrete state space ``(Φ, Γ, C, D)`` (Γ, D in [1/s²])."""
         return self.Phi, self.Gamma, self.C, self.D
 
     def ss_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(Φ, Γ, C, D)`` as 1×1 arrays (the form of ``scipy.signal.cont2discrete``)."""
         return tuple(np.array([[v]]) for v in self.state_space)  # type: ignore[return-value]
 
-    def reset(self) -> None:
-        """Forget the state; the next update starts at rest (``ϑ = 0``)."""
-        self._xi = None
-        self._started2 = False
+    @property
+    def state(self) -> np.ndarray | None:
+        """The state ``ξ`` per channel [px/s²] (``None``: the zero state before the first step)."""
+        return None if self._x is None else np.array(self._x)
 
-    def _rest_state(self, Y):
-        # state with ϑ = 0 for a constant input Y (the fixed point ξ* = Γ Y / (1 - Φ))
-        if self.method in ("zoh", "zoh_mean"):
-            return -self.a * self.a * Y
-        return self.Gamma * Y / (1.0 - self.Phi)
+    def rest_state(self, Y0) -> np.ndarray:
+        """The state at rest at the constant input ``Y0`` [px]: ``ξ* = Γ Y0/(1 − Φ)``, where ``ϑ = 0``."""
+        return self.Gamma / (1.0 - self.Phi) * np.asarray(Y0, dtype=float)
+
+    def reset(self, Y0=None) -> None:
+        """``reset()``: the zero state ``ξ = 0``; ``reset(Y0)``: at rest at ``Y0`` [px] (scalar or per channel).
+
+        At rest the next step with ``Y = Y0`` returns ``ϑ = 0`` (no kick from the
+        first sample), which is how the controller starts on its first frame.
+        """
+        if Y0 is None:
+            self._x = None
+            return
+        g = self.Gamma / (1.0 - self.Phi)
+        self._x = [g * float(y) for y in np.ravel(np.asarray(Y0, dtype=float)).tolist()]
+
+    def step(self, ys) -> list[float]:
+        """One filter step on plain floats: ``ys`` (sequence of n floats [px]) → ``ϑ`` (list of n [px/s²])."""
+        x = self._x
+        if x is None:
+            x = [0.0] * len(ys)
+        elif len(x) != len(ys):
+            raise ParameterError(f"Y has {len(ys)} channels: expected {len(x)} (the filter's state); "
+                                 "reset() the filter to change the number of channels")
+        C, D, P, G = self.C, self.D, self.Phi, self.Gamma
+        self._x = [P * xi + G * y for xi, y in zip(x, ys)]
+        return [C * xi + D * y for xi, y in zip(x, ys)]
 
     def update(self, Y) -> np.ndarray:
-        """One filter step with the new measurement ``Y`` [px]; returns ``ϑ`` [px/s²]."""
+        """:meth:`step` on an array: ``Y`` [px] of any shape → ``ϑ`` [px/s²] of the same shape."""
         Y = np.asarray(Y, dtype=float)
-        if self._xi is None or self._xi.shape != Y.shape:
-            self._xi = np.asarray(self._rest_state(Y), dtype=float).copy()
-        out = self.C * self._xi + self.D * Y
-        self._xi = self.Phi * self._xi + self.Gamma * Y
-        return out
-
-    def update2(self, y1: float, y2: float) -> tuple[float, float]:
-        """Plain-float fast path of :meth:`update` for two channels (the controller's hot path)."""
-        if not self._started2:
-            r1, r2 = self._rest_state(y1), self._rest_state(y2)
-            self._x1, self._x2 = float(r1), float(r2)
-            self._started2 = True
-        C, D, P, G = self.C, self.D, self.Phi, self.Gamma
-        x1, x2 = self._x1, self._x2
-        self._x1 = P * x1 + G * y1
-        self._x2 = P * x2 + G * y2
-        return C * x1 + D * y1, C * x2 + D * y2
+        return np.array(self.step(Y.ravel().tolist())).reshape(Y.shape)
 
 
 class FirstOrderLag:

@@ -1,4 +1,4 @@
-"""IBVS-PID of seed 001 (Trujano, Garrido, Soria), as restored in DESIGN.md §5.
+"""IBVS-PID of Trujano, Garrido, Soria, *Control visual tipo PID para un robot paralelo plano redundante*.
 
 .. math::
 
@@ -115,7 +115,8 @@ def check_handedness(estimate: PlanarCamera, true_camera: PlanarCamera) -> None:
         raise ConfigurationRefused(
             f"camera estimate handedness = {estimate.handedness} differs from the camera's "
             f"{true_camera.handedness}: with a mirrored R̂ the IBVS loop diverges for every rotation "
-            "estimate (DESIGN.md §2); give the controller an estimate with the camera's handedness")
+            "estimate (the image handedness F enters R̂ = R(θ̂)F̂); give the controller an estimate with the "
+            "camera's handedness")
 
 
 class IBVSPID:
@@ -185,7 +186,7 @@ class IBVSPID:
             self.reference.reset()
         self._X = None              # last valid feature (u, v) [px]
         self._new_frame = False
-        self._restart = False       # restart the lead filter on the next valid frame (after a gap)
+        self._restart = True        # start the lead filter at rest on the next valid frame (first, after a gap)
         self._last_valid_t = None
         self._invalid_since = None  # arrival time of the first invalid frame of the current gap
         self._t0 = None
@@ -250,10 +251,10 @@ class IBVSPID:
         I_prev = self._I
         if not gap:
             if self._new_frame:
-                if self._restart:
-                    self.filter.reset()  # restarts at rest on this frame: ϑ = 0, no kick from the gap
+                if self._restart:  # the first frame, or the first after a gap: at rest, ϑ = 0, no kick
+                    self.filter.reset((Y1, Y2))
                     self._restart = False
-                self._vt = self.filter.update2(Y1, Y2)
+                self._vt = tuple(self.filter.step((Y1, Y2)))
                 self._new_frame = False
             if self._g3 != 0.0:
                 dt = self.control_dt_s
