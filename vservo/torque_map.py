@@ -1,23 +1,31 @@
-"""The pseudo-inverse torque map of seed 001, eq. (18): ``τ_a = (Sᵀ)† u = S (SᵀS)⁻¹ u``.
+"""The pseudo-inverse torque map of IBVS-PID, eq. (18): ``τ_a = (Sᵀ)† u = S (SᵀS)⁻¹ u``.
 
 ``S = ∂q_a/∂X`` (m×2, m ≥ 2 actuated joints; five-bar: ``J⁻¹``, 3-RRR: eq. 33)
-maps end-effector velocity to actuated joint rates, so by virtual work a joint
-torque ``τ`` produces the Cartesian force ``Sᵀ τ``.  ``(Sᵀ)†`` is the m×2
-Moore–Penrose inverse of ``Sᵀ`` (not ``pinv(S)``): ``Sᵀ (Sᵀ)† u = u`` to
-round-off, and ``τ`` is the minimum-norm solution of ``Sᵀ τ = u``.
+maps end-effector velocity to actuated joint rates [rad/m], so by virtual work a
+joint torque ``τ`` [N·m] produces the Cartesian force ``Sᵀ τ`` [N].  ``(Sᵀ)†`` is
+the m×2 Moore–Penrose inverse of ``Sᵀ`` (not ``pinv(S)``): ``Sᵀ (Sᵀ)† u = u`` to
+round-off, and ``τ`` is the minimum-norm solution of ``Sᵀ τ = u`` — what
+``numpy.linalg.lstsq(S.T, u)`` returns.
 
-Near a singularity
-------------------
-``σ_min(S)`` (the smaller singular value of S, [rad/m]) is computed in closed
-form from the 2×2 ``SᵀS``.  When it falls below ``damping_threshold`` ε
-(default :data:`DEFAULT_DAMPING_THRESHOLD` = 1.0 rad/m — a unit Cartesian force
-would then need ≥ 1 N·m per N, far outside any workspace used here) the map is
-damped (Maciejewski & Klein's variable damping):
+Exact by default
+----------------
+For every full-rank S the map is the exact ``S (SᵀS)⁻¹ u``, whatever its
+condition number.  S is *singular* when ``σ_min ≤ m·ε_mach·σ_max`` (numpy's
+``matrix_rank`` tolerance, ``ε_mach`` = 2.2e-16) or S = 0; then, without
+damping, :class:`vsbase.errors.SingularConfiguration` is raised (never NaNs).
 
-.. math::  τ = S (SᵀS + λ² I)⁻¹ u,\\qquad λ² = ε² (1 - (σ_{min}/ε)^2)
+Damping, only when asked for
+----------------------------
+``damping_threshold`` ε [rad/m] (default :data:`DEFAULT_DAMPING_THRESHOLD` = 0:
+no damping) is in the units of S.  When ``σ_min(S) < ε`` the map is damped
+(Maciejewski & Klein's variable damping):
+
+.. math::  τ = S (SᵀS + λ² I)⁻¹ u,\\qquad λ² = ε² - σ_{min}^2
 
 which is continuous at ``σ_min = ε`` and bounded (``‖τ‖ ≤ ‖u‖/(2λ)``)
-as ``σ_min → 0``; then ``Sᵀτ ≠ u`` and the result is flagged ``damped``.
+as ``σ_min → 0`` (also for a singular S); then ``Sᵀτ ≠ u`` and the result is
+flagged ``damped``.  A sensible ε is a small fraction of the σ_min the robot
+has in its workspace (the 3-RRR of the square experiment: σ_min ≥ 8 rad/m).
 """
 
 from __future__ import annotations
@@ -27,10 +35,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from vsbase.errors import ParameterError
+from vsbase.errors import ParameterError, SingularConfiguration
 from vsbase.params import check_nonnegative
 
-DEFAULT_DAMPING_THRESHOLD = 1.0  #: ε [rad/m] below which the inverse is damped
+__all__ = ["DEFAULT_DAMPING_THRESHOLD", "TorqueMapInfo", "sigma_min", "torque_map", "torque_map_info",
+           "torque_map_rows"]
+
+DEFAULT_DAMPING_THRESHOLD = 0.0  #: ε [rad/m] below which the inverse is damped (0: never, the exact map)
+_EPS = 2.220446049250313e-16     #: machine epsilon of float64
 
 
 class TorqueMapInfo(NamedTuple):
@@ -53,13 +65,16 @@ def _check_S_u(S, u) -> tuple[np.ndarray, np.ndarray]:
     return S, u
 
 
-def torque_map_rows(rows, u1: float, u2: float, eps: float = DEFAULT_DAMPING_THRESHOLD):
-    """Plain-float core: ``rows`` is a sequence of ``(s_i1, s_i2)``; returns ``(τ list, σ_min, damped)``.
+def torque_map_rows(rows, u1: float, u2: float, damping_threshold: float = DEFAULT_DAMPING_THRESHOLD):
+    """The implementation, on plain floats: ``rows`` = sequence of ``(s_i1, s_i2)`` [rad/m], ``u`` [N].
 
-    ``SᵀS = [[p, r], [r, c]]``; its determinant by Cauchy–Binet,
-    ``det = Σ_{i<j} (s_i1 s_j2 − s_j1 s_i2)²`` (no cancellation near a
-    singularity), ``σ_max² = (p+c)/2 + √(((p−c)/2)² + r²)``, ``σ_min² = det/σ_max²``;
-    ``w = (SᵀS + λ²I)⁻¹ u`` by the 2×2 adjugate, ``τ_i = s_i1 w_1 + s_i2 w_2``.
+    Returns ``(τ list [N·m], σ_min [rad/m], damped)``.  ``SᵀS = [[p, r], [r, c]]``; its
+    determinant by Cauchy–Binet, ``det = Σ_{i<j} (s_i1 s_j2 − s_j1 s_i2)²`` (no
+    cancellation near a singularity), ``σ_max² = (p+c)/2 + √(((p−c)/2)² + r²)``,
+    ``σ_min² = det/σ_max²``; ``w = (SᵀS + λ²I)⁻¹ u`` by the 2×2 adjugate,
+    ``τ_i = s_i1 w_1 + s_i2 w_2``.  ``damping_threshold`` ε [rad/m] is not validated
+    here (the callers do); a singular S with ``σ_min ≥ ε`` raises
+    :class:`~vsbase.errors.SingularConfiguration`.
     """
     p = r = c = 0.0
     det = 0.0
@@ -76,12 +91,17 @@ def torque_map_rows(rows, u1: float, u2: float, eps: float = DEFAULT_DAMPING_THR
     half = 0.5 * (p - c)
     smax2 = 0.5 * (p + c) + math.sqrt(half * half + r * r)
     smin = math.sqrt(det / smax2) if smax2 > 0.0 else 0.0
-    damped = smin < eps
+    damped = smin < damping_threshold
     if damped:
-        lam2 = eps * eps - smin * smin
+        lam2 = damping_threshold * damping_threshold - smin * smin
         det += lam2 * (p + c) + lam2 * lam2
         p += lam2
         c += lam2
+    elif smin <= (n if n > 2 else 2) * _EPS * math.sqrt(smax2):
+        raise SingularConfiguration(
+            f"S is singular (σ_min = {smin:.3g} rad/m, σ_max = {math.sqrt(smax2):.3g} rad/m): the torque map "
+            f"(Sᵀ)†u does not exist; damping_threshold = {damping_threshold!r} rad/m (a value > 0 allows the "
+            "damped inverse)")
     w1 = (c * u1 - r * u2) / det
     w2 = (p * u2 - r * u1) / det
     return [s1 * w1 + s2 * w2 for s1, s2 in rows], smin, damped
@@ -97,28 +117,26 @@ def torque_map_info(S, u, *, damping_threshold: float = DEFAULT_DAMPING_THRESHOL
     u : array_like, shape (2,)
         Cartesian force [N].
     damping_threshold : float
-        ε [rad/m] (≥ 0; 0 disables damping, a singular S then gives non-finite τ).
+        ε [rad/m], ≥ 0: damp when ``σ_min(S) < ε`` (0, the default: the exact map).
 
     Returns
     -------
     TorqueMapInfo
         ``tau`` (m,) [N·m], ``sigma_min`` [rad/m], ``damped``.
+
+    Raises
+    ------
+    SingularConfiguration
+        S is singular (see the module docstring) and not damped.
     """
     S, u = _check_S_u(S, u)
     eps = check_nonnegative("damping_threshold", damping_threshold)
-    if eps == 0.0:
-        A = S.T @ S
-        with np.errstate(all="ignore"):
-            sv = np.linalg.svd(S, compute_uv=False)
-            if sv[-1] == 0.0:
-                return TorqueMapInfo(np.full(S.shape[0], np.nan), 0.0, False)
-            return TorqueMapInfo(S @ np.linalg.solve(A, u), float(sv[-1]), False)
     tau, smin, damped = torque_map_rows(S.tolist(), float(u[0]), float(u[1]), eps)
     return TorqueMapInfo(np.array(tau), smin, damped)
 
 
 def torque_map(S, u, *, damping_threshold: float = DEFAULT_DAMPING_THRESHOLD) -> np.ndarray:
-    """``τ = (Sᵀ)† u = S (SᵀS)⁻¹ u`` [N·m] (damped near a singularity); see :func:`torque_map_info`."""
+    """``τ = (Sᵀ)† u = S (SᵀS)⁻¹ u`` [N·m] (damped only when asked for); see :func:`torque_map_info`."""
     return torque_map_info(S, u, damping_threshold=damping_threshold).tau
 
 

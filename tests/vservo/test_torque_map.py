@@ -1,4 +1,4 @@
-"""τ = (Sᵀ)† u: exact pseudo-inverse away from singularities, damped and reported near them."""
+"""τ = (Sᵀ)† u: the exact pseudo-inverse for every full-rank S; damped (and flagged) only when asked for."""
 
 import math
 
@@ -8,12 +8,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from vsbase.errors import ParameterError
+from vsbase.errors import ParameterError, SingularConfiguration
 from vservo.torque_map import DEFAULT_DAMPING_THRESHOLD, sigma_min, torque_map, torque_map_info
 
 
 def _full_rank(S):
-    return np.linalg.svd(S, compute_uv=False)[-1] > 1.5 * DEFAULT_DAMPING_THRESHOLD
+    return np.linalg.cond(S) < 1e6
 
 
 @settings(max_examples=200, deadline=None)
@@ -46,24 +46,84 @@ def test_matrix_identity_on_basis():
     assert not np.allclose(T, np.linalg.pinv(S).T[:, ::-1])  # sanity: not a permutation of pinv(S)
 
 
+def test_default_is_exact_no_damping():
+    """The default threshold is fixed at 0 rad/m: the exact map, never damped by default (issue 13)."""
+    assert DEFAULT_DAMPING_THRESHOLD == 0.0
+
+
+def test_issue_example_is_exact():
+    # cond(S) = 2: the old absolute threshold (1 rad/m) damped it to (0.571, 0.5, 0)
+    info = torque_map_info([[1.0, 0.0], [0.0, 0.5], [0.0, 0.0]], [1.0, 1.0])
+    assert not info.damped and info.sigma_min == pytest.approx(0.5, rel=1e-15)
+    assert np.allclose(info.tau, [1.0, 2.0, 0.0], rtol=1e-15, atol=1e-15)
+
+
+@pytest.mark.parametrize("m", [2, 3, 4])
+def test_random_order_one_S_against_lstsq_and_pinv(m):
+    """500 draws of S (m×2) and u with N(0, 1) entries: τ equals numpy's least squares within
+    1e-13·cond(S)²·‖τ‖ (the 2×2 normal equations lose cond² digits; lstsq/pinv use the SVD)."""
+    rng = np.random.default_rng(10 + m)
+    worst = 0.0
+    for _ in range(500):
+        S, u = rng.normal(size=(m, 2)), rng.normal(size=2)
+        info = torque_map_info(S, u)
+        ref = np.linalg.lstsq(S.T, u, rcond=None)[0]
+        assert not info.damped
+        err = np.max(np.abs(info.tau - ref)) / (np.linalg.norm(ref) * np.linalg.cond(S) ** 2)
+        worst = max(worst, err)
+        assert np.allclose(info.tau, np.linalg.pinv(S.T) @ u, rtol=0,
+                           atol=1e-13 * np.linalg.cond(S) ** 2 * np.linalg.norm(ref))
+    assert worst < 1e-13
+
+
+@pytest.mark.parametrize("eps", [0.5, 2.0, 6.0])
+def test_damped_formula_against_numpy(eps):
+    """Damped: τ = S (SᵀS + λ²I)⁻¹ u with λ² = ε² − σ_min², against numpy.linalg.solve and the SVD."""
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        S, u = rng.normal(size=(3, 2)), rng.normal(size=2)
+        sv = np.linalg.svd(S, compute_uv=False)
+        info = torque_map_info(S, u, damping_threshold=eps)
+        assert info.damped == (sv[-1] < eps)
+        lam2 = max(eps ** 2 - sv[-1] ** 2, 0.0)
+        ref = S @ np.linalg.solve(S.T @ S + lam2 * np.eye(2), u)
+        assert np.allclose(info.tau, ref, rtol=1e-10, atol=1e-12)
+
+
 def test_damped_near_singularity_is_bounded_and_continuous():
-    eps = DEFAULT_DAMPING_THRESHOLD
+    eps = 1.0
     u = np.array([1.0, -2.0])
     base = np.array([[5.0, 0.0], [0.0, 1.0], [3.0, 0.0]])
     for s in (0.5 * eps, 1e-3 * eps, 0.0):
         S = base.copy()
         S[1, 1] = s
-        info = torque_map_info(S, u)
+        info = torque_map_info(S, u, damping_threshold=eps)
         assert info.damped
         assert info.sigma_min == pytest.approx(s, abs=1e-12)
         lam = math.sqrt(eps ** 2 - info.sigma_min ** 2)
         assert np.linalg.norm(info.tau) <= np.linalg.norm(u) / (2 * lam) + 1e-12
         assert np.all(np.isfinite(info.tau))
+        if s > 0.0:  # undamped it is the exact, large solution
+            assert np.allclose(torque_map(S, u), np.linalg.lstsq(S.T, u, rcond=None)[0], rtol=1e-12)
     # continuity across the threshold
     S1, S2 = base.copy(), base.copy()
     S1[1, 1], S2[1, 1] = eps * (1 + 1e-9), eps * (1 - 1e-9)
-    assert np.allclose(torque_map(S1, u), torque_map(S2, u), rtol=1e-6)
-    assert not torque_map_info(S1, u).damped and torque_map_info(S2, u).damped
+    kw = {"damping_threshold": eps}
+    assert np.allclose(torque_map(S1, u, **kw), torque_map(S2, u, **kw), rtol=1e-6)
+    assert not torque_map_info(S1, u, **kw).damped and torque_map_info(S2, u, **kw).damped
+
+
+@pytest.mark.parametrize("S", [np.zeros((3, 2)), [[1.0, 2.0], [2.0, 4.0], [-1.0, -2.0]], [[1.0, 0.0], [0.0, 0.0]]])
+def test_singular_without_damping_is_a_clear_error(S):
+    with pytest.raises(SingularConfiguration, match="singular.*damping_threshold = 0.0"):
+        torque_map(S, [1.0, 0.5])
+    tau = torque_map(S, [1.0, 0.5], damping_threshold=1.0)   # damped: finite
+    assert np.all(np.isfinite(tau))
+
+
+def test_negative_threshold_is_refused():
+    with pytest.raises(ParameterError, match="damping_threshold"):
+        torque_map(np.eye(2), [1.0, 0.0], damping_threshold=-1.0)
 
 
 @pytest.mark.parametrize("S,u", [(np.ones((1, 2)), np.ones(2)), (np.ones((3, 3)), np.ones(2)),
