@@ -20,22 +20,64 @@ Timing (the same as the certificate's sampled-data model)
   is accumulated at control ticks, ``∫Y ← ∫Y + T_c·Y`` (rectangle rule).
 * No valid frame yet: ``u = 0`` (only gravity compensation, if enabled).
 
-Invalid measurements (the tracker never invents one; neither does this law)
--------------------------------------------------------------------------------
-``"hold"``: keep the last valid feature, the filter is not updated (ϑ held),
-the integral frozen.  Under every policy the first valid frame after a gap
-restarts the lead filter at rest (ϑ = 0 on that frame) instead of
-differencing across the gap, which would read the motion over the whole gap
-as one frame's and kick the torque.  ``"decay"``: ``u`` decays from its last value as
-``exp(−Δt/decay_tau_s)``, integral frozen.  ``"stop"``: zero torque (no gravity
-compensation either).  After ``lost_timeout_s`` without a valid frame (counted
-from the last valid one, or from the first tick), ``lost`` is set and, with
-``raise_on_lost`` (default), :class:`vsbase.errors.TrackingLost` is raised from
-:meth:`step` — the runner then stops with zero torque (exit code 4).
+Lost marker: blind time, policies and the safe stop
+---------------------------------------------------
+The tracker never invents a measurement; neither does this law.  The
+controller is *tracking* from its first valid frame on.  The first invalid
+frame makes it *blind*; it is tracking again only after
+``reacquire_frames`` (N, default 3) **consecutive** valid frames, so a valid
+frame now and then (salt-and-pepper noise, 90 % dropped frames) does not
+restore it.  While blind:
+
+* the integral is frozen; valid frames still update the feature and run the
+  lead filter, which restarts at rest (ϑ = 0) on the first valid frame after
+  invalid ones instead of differencing across the gap — after reacquisition
+  its output is that of a fresh filter started N − 1 frames earlier;
+* the policy ``invalid_policy`` decides the torque (``t_b`` = time since the
+  first invalid frame of the blind period, ``D`` = ``brake_damping_Nms_per_rad``,
+  ``q̇`` = the encoder rates the controller is given, ``g(q)`` the gravity
+  torques when ``gravity_compensation`` is on):
+
+  ``"hold"`` (default)
+      the law on the last valid feature (ϑ held between frames, integral
+      frozen), its force faded, ``u = φ (k₁a²Y + k₂a²ϑ + k₃a²∫Y)``,
+      plus joint damping: ``τ = (Sᵀ)†u − D q̇ + g(q)``;
+  ``"decay"``
+      the force at the start of the blind period decays,
+      ``u = e^{−t_b/τ_d} u(t_gap)``; ``τ = (Sᵀ)†u − D q̇ + g(q)``;
+  ``"brake"``
+      no visual force, the robot brakes on its encoders: ``τ = −D q̇ + g(q)``;
+  ``"stop"``
+      zero torque (no gravity compensation either);
+
+  with ``τ_d`` = ``decay_tau_s``.  Under no policy does the controller keep
+  pushing with the force it had when the marker was lost.
+* Once tracking is re-established (at ``t_r``) the visual force fades back in
+  and the brake fades out: ``u = φ u_law``, ``τ = (Sᵀ)†u − (1 − φ) D q̇ + g(q)``
+  with ``φ = 1 − (1 − φ_r) e^{−(t − t_r)/τ_d}`` (``φ_r`` the weight the blind
+  period had reached, 0 after a timeout), so a short re-acquisition with a
+  large error and a just-restarted filter gives no kick.  ``hold`` fades its
+  force the same way: ``φ = φ₀ e^{−t_b/τ_d}`` (``φ₀`` = 1 unless the blind
+  period began during a fade-in).
+* The lost clock runs from the last valid frame before the blind period (or
+  from the first tick if no frame was ever valid) until tracking is
+  re-established.  When it exceeds ``lost_timeout_s``, ``lost`` is set and,
+  with ``raise_on_lost`` (default), :class:`vsbase.errors.TrackingLost` is
+  raised from :meth:`IBVSPID.step` — the runner then stops with zero torque,
+  an ``error`` event and exit code 4.  With ``raise_on_lost = False`` the
+  controller stops safely itself: zero torque under ``"stop"``, the brake
+  ``τ = −D q̇ + g(q)`` under the other policies, until tracking is
+  re-established (``lost`` is then cleared).
+
+The log's ``meas_valid`` is 0 during a stretch of invalid frames, and
+``tracking`` is 1 only while tracking is established.
 
 Options: conditional-integration anti-windup (an increment is discarded at a
 tick whose commanded torque exceeds ``tau_max_Nm`` on some joint); gravity
-compensation ``τ += model.gravity(q)`` (five-bar).
+compensation ``τ += model.gravity(q)`` (five-bar); ``damping_threshold`` ε
+[rad/m], the damped pseudo-inverse below ``σ_min(S) = ε`` (default 0: the exact
+map, a singular S raises :class:`vsbase.errors.SingularConfiguration`; see
+:mod:`vservo.torque_map`).
 """
 
 from __future__ import annotations
@@ -47,13 +89,13 @@ import numpy as np
 
 from vsbase.errors import ConfigurationRefused, ParameterError, TrackingLost
 from vsbase.measurement import Measurement
-from vsbase.params import check_choice, check_nonnegative, check_positive
+from vsbase.params import check_choice, check_int, check_nonnegative, check_positive
 from vsbase.planar import PlanarCamera
 from vservo.filters import DEFAULT_METHOD, METHODS, LeadFilter
 from vservo.loop import fast_method
 from vservo.torque_map import DEFAULT_DAMPING_THRESHOLD, torque_map_rows
 
-POLICIES = ("hold", "decay", "stop")
+POLICIES = ("hold", "decay", "stop", "brake")
 
 
 @dataclass(frozen=True)
@@ -85,12 +127,46 @@ class IBVSPIDGains:
 
 @dataclass(frozen=True)
 class IBVSPIDOptions:
-    """Options of :class:`IBVSPID` (see the module docstring)."""
+    """Options of :class:`IBVSPID` (see the module docstring for the lost-marker policies).
+
+    Parameters
+    ----------
+    discretization : {"zoh_mean", "zoh", "tustin"}
+        The lead filter's discretisation (:mod:`vservo.filters`).
+    invalid_policy : {"hold", "decay", "stop", "brake"}
+        What the law does while blind.
+    decay_tau_s : float
+        τ_d [s], > 0: time constant of the fading force under ``hold`` and ``decay``.
+    lost_timeout_s : float
+        [s], > 0: blind for longer than this stops the run (TrackingLost).
+    reacquire_frames : int
+        N ≥ 1: consecutive valid frames that re-establish tracking after a gap.
+    brake_damping_Nms_per_rad : float
+        D [N·m·s/rad] (per actuated joint; [N·s/m] for a prismatic one), ≥ 0: the
+        joint damping ``−D q̇`` applied while blind (``hold``, ``decay``, ``brake``)
+        and after the timeout without ``raise_on_lost``.  The default 0.2 gives
+        the 3-RRR of the square experiment (σ(S) ≈ 8–12 rad/m, task mass ≈ 0.22 kg)
+        a Cartesian damping ``D SᵀS`` of 13–29 N·s/m, a braking time constant of
+        8–17 ms (≥ 8 control periods: the brake on differenced encoders is stable).
+    raise_on_lost : bool
+        Raise TrackingLost at the timeout (default) or stop safely (see above).
+    anti_windup : bool
+        Conditional integration against ``tau_max_Nm``.
+    tau_max_Nm : tuple of float
+        Actuator limits [N·m] (one per actuated joint), required by ``anti_windup``.
+    gravity_compensation : bool
+        ``τ += model.gravity(q)``.
+    damping_threshold : float
+        ε [rad/m], ≥ 0: the torque map is damped below ``σ_min(S) = ε``
+        (default 0: never, the exact pseudo-inverse; :mod:`vservo.torque_map`).
+    """
 
     discretization: str = DEFAULT_METHOD
     invalid_policy: str = "hold"
     decay_tau_s: float = 0.05
     lost_timeout_s: float = 0.5
+    reacquire_frames: int = 3
+    brake_damping_Nms_per_rad: float = 0.2
     raise_on_lost: bool = True
     anti_windup: bool = False
     tau_max_Nm: tuple[float, ...] = ()
@@ -102,6 +178,8 @@ class IBVSPIDOptions:
         check_choice("invalid_policy", self.invalid_policy, POLICIES)
         check_positive("decay_tau_s", self.decay_tau_s)
         check_positive("lost_timeout_s", self.lost_timeout_s)
+        check_int("reacquire_frames", self.reacquire_frames, 1, 1000)
+        check_nonnegative("brake_damping_Nms_per_rad", self.brake_damping_Nms_per_rad)
         check_nonnegative("damping_threshold", self.damping_threshold)
         for i, t in enumerate(self.tau_max_Nm):
             check_positive(f"tau_max_Nm[{i}]", t)
@@ -143,7 +221,7 @@ class IBVSPID:
     """
 
     log_columns = ("u_ref_px", "v_ref_px", "Y1_px", "Y2_px", "vt1", "vt2", "intY1_px_s", "intY2_px_s",
-                   "ux_N", "uy_N", "sigma_min_S", "damped", "meas_valid")
+                   "ux_N", "uy_N", "sigma_min_S", "damped", "meas_valid", "tracking")
 
     def __init__(self, gains: IBVSPIDGains, model, camera_estimate: PlanarCamera, reference, *,
                  control_dt_s: float = 1e-3, frame_period_s: float | None = None,
@@ -188,7 +266,13 @@ class IBVSPID:
         self._new_frame = False
         self._restart = True        # start the lead filter at rest on the next valid frame (first, after a gap)
         self._last_valid_t = None
-        self._invalid_since = None  # arrival time of the first invalid frame of the current gap
+        self._invalid_since = None  # arrival time of the first invalid frame of the current invalid stretch
+        self._tracking = False      # tracking established (from the first valid frame; after a gap: N in a row)
+        self._run = 0               # consecutive valid frames while blind
+        self._clock0 = None         # start of the lost clock (the last valid frame before the blind period)
+        self._blind_t = None        # arrival of the first invalid frame of the blind period (fading starts)
+        self._phi_out = 1.0         # the visual force's weight φ when the blind period began
+        self._fade_in = None        # (t_reacquired, φ then) while the force fades back in, else None
         self._t0 = None
         self._vt = (0.0, 0.0)
         self._I = (0.0, 0.0)
@@ -199,89 +283,153 @@ class IBVSPID:
         self.n_invalid = 0
         self._log = (math.nan,) * len(self.log_columns)
 
+    @property
+    def tracking(self) -> bool:
+        """True while tracking is established (see the module docstring)."""
+        return self._tracking
+
     def measure(self, t_s: float, m: Measurement) -> None:
-        """Store a frame's feature (valid) or start/continue an invalid gap."""
+        """Store a frame's feature (valid), or start/continue a blind period (invalid)."""
         uv = m.uv_px
         ok = bool(m.valid)
         if ok:
             u, v = float(uv[0]), float(uv[1])
             ok = math.isfinite(u) and math.isfinite(v)
         if ok:
+            first = self._X is None
             self._X = (u, v)
             self._new_frame = True
             self._last_valid_t = t_s
             if self._invalid_since is not None:
-                self._restart = True  # the first valid frame after a gap: never difference across it
-            self._invalid_since = None
+                self._restart = True  # the first valid frame after invalid ones: never difference across them
+                self._invalid_since = None
+            if first and not self._tracking and self._blind_t is None:
+                self._tracking = True  # the very first frame: nothing to re-acquire
+            elif not self._tracking:
+                self._run += 1
+                if self._run >= self.options.reacquire_frames:
+                    self._tracking = True
+                    self._fade_in = (t_s, 0.0 if self.lost else self._weight(t_s))
+                    self.lost = False
+                    self.lost_reason = ""
         else:
             self.n_invalid += 1
+            self._run = 0
             if self._invalid_since is None:
                 self._invalid_since = t_s
+            if self._tracking:
+                self._phi_out = self._weight(t_s)
+                self._tracking = False
+                self._fade_in = None
+                self._clock0 = self._last_valid_t
+                self._blind_t = t_s
                 self._u_at_gap = self._u_last
+            elif self._blind_t is None:
+                self._blind_t = t_s
 
     def step(self, t_s: float, q, qd) -> np.ndarray:
         """Actuator torques [N·m] at the control tick ``t_s``."""
         if self._t0 is None:
             self._t0 = t_s
         ref = self.reference.xy(t_s)
-        since = self._t0 if self._last_valid_t is None else self._last_valid_t
-        if t_s - since > self.options.lost_timeout_s + 1e-12:
-            self.lost = True
-            self.lost_reason = (f"no valid frame for {t_s - since:.3f} s (lost_timeout_s = "
-                                f"{self.options.lost_timeout_s} s)")
-            if self.options.raise_on_lost:
-                raise TrackingLost(self.lost_reason)
         opts = self.options
-        gap = self._invalid_since is not None
         rows = self._rows(q)
-        n = len(rows)
-        if self._X is None or (gap and opts.invalid_policy == "stop"):
-            Y1 = Y2 = math.nan
-            if self._X is not None:
-                Y1, Y2 = self._error(ref)
-            self._u_last = (0.0, 0.0)
-            _, smin, damped = torque_map_rows(rows, 0.0, 0.0, opts.damping_threshold)
-            tau = [0.0] * n
-            if opts.gravity_compensation and self._X is None:
-                tau = list(self._gravity(q))
-            self._log = (ref[0], ref[1], Y1, Y2, self._vt[0], self._vt[1], self._I[0], self._I[1], 0.0, 0.0,
-                         smin, float(damped), 0.0 if gap or self._X is None else 1.0)
-            return np.array(tau, dtype=float)
-        Y1, Y2 = self._error(ref)
-        I_prev = self._I
-        if not gap:
-            if self._new_frame:
-                if self._restart:  # the first frame, or the first after a gap: at rest, ϑ = 0, no kick
-                    self.filter.reset((Y1, Y2))
-                    self._restart = False
-                self._vt = tuple(self.filter.step((Y1, Y2)))
-                self._new_frame = False
+        if self._tracking:
+            Y1, Y2 = self._error(ref)
+            self._filter_frame(Y1, Y2)
+            I_prev = self._I
             if self._g3 != 0.0:
                 dt = self.control_dt_s
                 self._I = (I_prev[0] + dt * Y1, I_prev[1] + dt * Y2)
-        g1, g2, g3 = self._g1, self._g2, self._g3
-        vt, I = self._vt, self._I
-        if gap and opts.invalid_policy == "decay":
-            f = math.exp(-(t_s - self._invalid_since) / opts.decay_tau_s)
-            ux, uy = f * self._u_at_gap[0], f * self._u_at_gap[1]
-        else:
-            ux = g1 * Y1 + g2 * vt[0] + g3 * I[0]
-            uy = g1 * Y2 + g2 * vt[1] + g3 * I[1]
-        tau, smin, damped = torque_map_rows(rows, ux, uy, opts.damping_threshold)
-        if opts.gravity_compensation:
-            tau = [t + gi for t, gi in zip(tau, self._gravity(q))]
-        if opts.anti_windup and self._I is not I_prev:  # the total torque is what saturates
-            for t, tm in zip(tau, self._tau_max):
-                if abs(t) > tm:
-                    self._I = I_prev
-                    break
-        self._u_last = (ux, uy)
-        self._log = (ref[0], ref[1], Y1, Y2, vt[0], vt[1], self._I[0], self._I[1], ux, uy, smin, float(damped),
-                     0.0 if gap else 1.0)
-        return np.array(tau)
+            vt, I = self._vt, self._I
+            ux = self._g1 * Y1 + self._g2 * vt[0] + self._g3 * I[0]
+            uy = self._g1 * Y2 + self._g2 * vt[1] + self._g3 * I[1]
+            if self._fade_in is None:
+                tau, smin, damped = torque_map_rows(rows, ux, uy, opts.damping_threshold)
+            else:  # just re-acquired: the force fades back in, the brake fades out
+                phi = self._weight(t_s)
+                ux, uy = phi * ux, phi * uy
+                tau, smin, damped = torque_map_rows(rows, ux, uy, opts.damping_threshold)
+                D = (1.0 - phi) * opts.brake_damping_Nms_per_rad
+                tau = [t - D * w for t, w in zip(tau, qd)]
+                if phi > 1.0 - 1e-9:
+                    self._fade_in = None
+            if opts.gravity_compensation:
+                tau = [t + gi for t, gi in zip(tau, self._gravity(q))]
+            if opts.anti_windup and self._I is not I_prev:  # the total torque is what saturates
+                for t, tm in zip(tau, self._tau_max):
+                    if abs(t) > tm:
+                        self._I = I_prev
+                        break
+            self._u_last = (ux, uy)
+            self._log = (ref[0], ref[1], Y1, Y2, vt[0], vt[1], self._I[0], self._I[1], ux, uy, smin,
+                         float(damped), 0.0 if self._invalid_since is not None else 1.0, 1.0)
+            return np.array(tau)
+        return np.array(self._blind_step(t_s, ref, rows, q, qd), dtype=float)
 
     def log_values(self) -> tuple[float, ...]:
         return self._log
+
+    # ------------------------------------------------------------------ while blind
+    def _filter_frame(self, Y1: float, Y2: float) -> None:
+        """Run the lead filter once on a new valid frame (restarting it at rest after a gap)."""
+        if self._new_frame:
+            if self._restart:  # the first frame, or the first after a gap: at rest, ϑ = 0, no kick
+                self.filter.reset((Y1, Y2))
+                self._restart = False
+            self._vt = tuple(self.filter.step((Y1, Y2)))
+            self._new_frame = False
+
+    def _blind_step(self, t_s: float, ref, rows, q, qd) -> list[float]:
+        """The torques while tracking is not established (no frame yet, or blind); see the module docstring."""
+        opts = self.options
+        policy = opts.invalid_policy
+        since = self._t0 if self._clock0 is None else self._clock0
+        if t_s - since > opts.lost_timeout_s + 1e-9:
+            self.lost = True
+            self.lost_reason = (f"tracking not re-established for {t_s - since:.3f} s (lost_timeout_s = "
+                                f"{opts.lost_timeout_s} s, reacquire_frames = {opts.reacquire_frames})")
+            if opts.raise_on_lost:
+                raise TrackingLost(self.lost_reason)
+        Y1 = Y2 = math.nan
+        if self._X is not None:
+            Y1, Y2 = self._error(ref)
+            self._filter_frame(Y1, Y2)
+        ux = uy = 0.0
+        if self._X is not None and not self.lost and policy in ("hold", "decay"):
+            if policy == "decay":
+                f = math.exp(-(t_s - self._blind_t) / opts.decay_tau_s)
+                ux, uy = f * self._u_at_gap[0], f * self._u_at_gap[1]
+            else:
+                f = self._weight(t_s)
+                vt, I = self._vt, self._I
+                ux = f * (self._g1 * Y1 + self._g2 * vt[0] + self._g3 * I[0])
+                uy = f * (self._g1 * Y2 + self._g2 * vt[1] + self._g3 * I[1])
+        tau, smin, damped = torque_map_rows(rows, ux, uy, opts.damping_threshold)
+        if policy == "stop":
+            tau = [0.0] * len(rows)
+        elif self._X is not None:  # blind: brake on the encoders (never before the first frame: at rest)
+            D = opts.brake_damping_Nms_per_rad
+            tau = [t - D * w for t, w in zip(tau, qd)]
+        if opts.gravity_compensation and (policy != "stop" or self._X is None):
+            tau = [t + gi for t, gi in zip(tau, self._gravity(q))]
+        self._u_last = (ux, uy)
+        self._log = (ref[0], ref[1], Y1, Y2, self._vt[0], self._vt[1], self._I[0], self._I[1], ux, uy, smin,
+                     float(damped), 0.0 if self._invalid_since is not None or self._X is None else 1.0, 0.0)
+        return tau
+
+    def _weight(self, t_s: float) -> float:
+        """The visual force's weight φ(t) ∈ [0, 1]: 1 while tracking, ``φ₀ e^{−t_b/τ_d}`` while blind, and
+        ``1 − (1 − φ_r) e^{−(t − t_r)/τ_d}`` after re-acquisition at ``t_r`` (see the module docstring)."""
+        tau = self.options.decay_tau_s
+        if self._tracking:
+            if self._fade_in is None:
+                return 1.0
+            t_r, phi_r = self._fade_in
+            return 1.0 - (1.0 - phi_r) * math.exp(-(t_s - t_r) / tau)
+        if self._blind_t is None:
+            return 1.0
+        return self._phi_out * math.exp(-(t_s - self._blind_t) / tau)
 
     # ------------------------------------------------------------------ helpers
     def _error(self, ref) -> tuple[float, float]:

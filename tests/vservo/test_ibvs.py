@@ -37,12 +37,14 @@ class PointMassRobot:
 
 
 def simulate(ctrl, robot, cam, *, Tc=1e-3, Tf=1e-3, latency=0.0, T=3.0, x0=(0.01, -0.005),
-             invalid=lambda k: False, force=None):
+             invalid=lambda k: False, force=None, v0=(0.0, 0.0), rates=False, vel=None):
     """Exact ZOH point mass; frames every Tf (instantaneous), delivered after `latency`; the runner's order
-    (capture, arrivals, control).  Returns times, positions [m] and torques."""
+    (capture, arrivals, control).  ``rates``: give the controller the joint rates ``q̇ = S ẋ`` (else 0);
+    ``vel``: a list that receives ẋ at the start of every tick.
+    Returns positions [m] and torques."""
     nf, nL = round(Tf / Tc), round(latency / Tc)
     Minv = np.linalg.inv(robot.M)
-    x, v = np.array(x0, float), np.zeros(2)
+    x, v = np.array(x0, float), np.array(v0, float)
     pending, xs, taus = [], [], []
     ctrl.reset()
     for j in range(int(round(T / Tc))):
@@ -54,7 +56,10 @@ def simulate(ctrl, robot, cam, *, Tc=1e-3, Tf=1e-3, latency=0.0, T=3.0, x0=(0.01
             pending.append((j + nL, Measurement(t, uv, not bad, "no blob" if bad else "")))
         while pending and pending[0][0] <= j:
             ctrl.measure(t, pending.pop(0)[1])
-        tau = ctrl.step(t, np.zeros(robot.n_active), np.zeros(robot.n_active))
+        qd = robot.S @ v if rates else np.zeros(robot.n_active)
+        if vel is not None:
+            vel.append(v.copy())
+        tau = ctrl.step(t, np.zeros(robot.n_active), qd)
         f = robot.S.T @ tau + (0 if force is None else force)
         acc = Minv @ f
         x, v = x + Tc * v + 0.5 * Tc * Tc * acc, v + Tc * acc
@@ -153,13 +158,17 @@ def test_invalid_frames_hold_decay_stop_and_lost():
         return ctrl, *simulate(ctrl, robot, cam, T=T, invalid=invalid)
 
     gap = lambda k: 100 <= k < 150                       # 50 ms without a valid frame
+    # (issue 14) tracking is re-established by the 3rd consecutive valid frame (k = 152), not the 1st
     ctrl, xs, taus = run("stop", gap)
-    assert np.all(taus[100:150] == 0.0) and np.any(taus[150] != 0.0)
+    assert np.all(taus[100:152] == 0.0) and np.any(taus[152] != 0.0)
     ctrl, xs, taus = run("decay", gap)
     ratio = np.linalg.norm(taus[140]) / np.linalg.norm(taus[100])
     assert ratio == pytest.approx(math.exp(-40e-3 / 0.01), rel=1e-6)
     ctrl, xs, taus = run("hold", gap)
-    assert np.allclose(taus[100:150], taus[100])          # feature and ϑ held, integral frozen (k3 = 0)
+    # (issue 14) feature and ϑ held, integral frozen (k3 = 0), and the held force fades with decay_tau_s
+    fade = np.exp(-np.arange(50) * 1e-3 / 0.01)[:, None]
+    assert np.allclose(taus[100:150], fade * taus[100], rtol=1e-9, atol=1e-15)
+    assert np.allclose(taus[100], taus[99], rtol=1e-12)
     with pytest.raises(TrackingLost):
         run("hold", lambda k: k >= 100)
     # no frame yet: no torque
@@ -230,3 +239,175 @@ def test_anti_windup_counts_gravity_compensation_in_the_saturation_test():
         tau = ctrl.step(t, np.zeros(3), np.zeros(3))
     assert np.max(np.abs(tau) - 1.7) > 0.0  # saturating in total
     np.testing.assert_array_equal(ctrl.integral, 0.0)  # so no increment was kept
+
+
+# ----------------------------------------------------------------------------- lost marker (issue 14)
+
+
+def _blind_run(policy="hold", invalid=lambda k: False, T=0.6, timeout=0.1, **kw):
+    """Point mass moving at 0.2 m/s when the marker starts to flicker; returns what was stepped."""
+    opts = IBVSPIDOptions(invalid_policy=policy, decay_tau_s=0.01, lost_timeout_s=timeout, **kw)
+    ctrl, robot, cam = make(options=opts)
+    steps = []
+
+    class Recorder:  # wraps step to record the ticks that returned
+        def __getattr__(self, name):
+            return getattr(ctrl, name)
+
+        def step(self, t, q, qd):
+            tau = ctrl.step(t, q, qd)
+            steps.append(t)
+            return tau
+
+    try:
+        xs, taus = simulate(Recorder(), robot, cam, T=T, invalid=invalid, rates=True, v0=(0.2, -0.1))
+        exc = None
+    except TrackingLost as e:
+        xs = taus = None
+        exc = e
+    return ctrl, steps, exc, xs, taus
+
+
+@pytest.mark.parametrize("every", [2, 3, 10])
+def test_intermittent_valid_frames_do_not_reset_the_lost_clock(every):
+    # from frame 100 on only one frame in `every` is valid: never 3 in a row, so tracking is never
+    # re-established and the lost clock runs from the last valid frame before the first invalid one
+    inval = lambda k: k >= 100 and k % every != 0
+    ctrl, steps, exc, _, _ = _blind_run(invalid=inval)
+    assert isinstance(exc, TrackingLost) and "lost_timeout_s = 0.1" in str(exc)
+    last_valid = (min(k for k in range(100, 200) if inval(k)) - 1) * 1e-3
+    assert steps[-1] == pytest.approx(last_valid + 0.1, abs=1e-12)   # exactly 0.1 s is not yet past it
+    assert ctrl.lost and not ctrl.tracking
+
+
+def test_whole_tick_timeout_fires_on_time_not_a_tick_early():
+    for timeout, last in ((0.05, 0.149), (0.2, 0.299), (0.013, 0.112)):
+        _, steps, exc, _, _ = _blind_run(invalid=lambda k: k >= 100, timeout=timeout)
+        assert isinstance(exc, TrackingLost)
+        assert steps[-1] == pytest.approx(last, abs=1e-12)
+
+
+def test_reacquisition_needs_n_consecutive_valid_frames():
+    # a 30-frame gap with two valid frames inside (not enough), then valid from 140 on
+    inval = lambda k: 100 <= k < 140 and k not in (120, 121)
+    for n, lost in ((3, False), (1, False)):
+        ctrl, steps, exc, _, taus = _blind_run(invalid=inval, timeout=0.05, reacquire_frames=n)
+        assert (exc is not None) == lost and ctrl.tracking
+    # with N = 3 the clock kept running through frames 120-121: a 40 ms timeout fires
+    _, _, exc, _, _ = _blind_run(invalid=inval, timeout=0.04, reacquire_frames=3)
+    assert isinstance(exc, TrackingLost)
+    # with N = 1 the two frames re-established tracking at 0.120: the clock restarted, no timeout
+    _, _, exc, _, _ = _blind_run(invalid=inval, timeout=0.04, reacquire_frames=1)
+    assert exc is None
+
+
+def test_force_while_blind_decays_and_the_robot_brakes():
+    # one valid frame in 10 from frame 100 (a long timeout): the Cartesian force fades as e^{−t/τ_d}
+    # and the joint damping brings the moving point mass to rest
+    inval = lambda k: k >= 100 and k % 10 != 0
+    for policy in ("hold", "decay", "brake"):
+        ctrl, robot, cam = make(options=IBVSPIDOptions(invalid_policy=policy, decay_tau_s=0.01,
+                                                       lost_timeout_s=5.0))
+        vel = []
+        xs, taus = simulate(ctrl, robot, cam, T=1.0, invalid=inval, rates=True, vel=vel)
+        assert not ctrl.tracking
+        D = ctrl.options.brake_damping_Nms_per_rad
+        v = np.array(vel)
+        u = robot.S.T @ taus[150] + D * robot.S.T @ robot.S @ v[150]   # the visual force at 50 ms blind
+        assert np.linalg.norm(u) < 1.01 * math.exp(-5.0) * np.max(np.linalg.norm(taus[:100] @ robot.S, axis=1))
+        assert np.linalg.norm(v[-1]) < 1e-3 * np.max(np.linalg.norm(v[:100], axis=1)) + 1e-9
+
+
+def test_brake_is_joint_damping_against_the_exact_recurrence():
+    """brake: τ = −D q̇ with q̇ = S ẋ, so ẋ_{k+1} = (I − T_c M⁻¹ D SᵀS) ẋ_k in the ZOH point mass."""
+    D, Tc = 0.05, 1e-3
+    ctrl, robot, cam = make(options=IBVSPIDOptions(invalid_policy="brake", brake_damping_Nms_per_rad=D,
+                                                   lost_timeout_s=5.0))
+    xs, taus = simulate(ctrl, robot, cam, T=0.3, invalid=lambda k: k >= 1, rates=True, v0=(0.2, -0.1))
+    A = np.eye(2) - Tc * np.linalg.solve(robot.M, D * robot.S.T @ robot.S)
+    v = np.array([0.2, -0.1])
+    vs = []
+    x = np.array([0.01, -0.005])
+    for k in range(len(xs)):
+        if k >= 1:   # tick 0 is tracking (first frame valid): the PD law
+            a = np.linalg.solve(robot.M, robot.S.T @ taus[k])
+            np.testing.assert_allclose(taus[k], -D * robot.S @ v, rtol=1e-12, atol=1e-15)
+        else:
+            a = np.linalg.solve(robot.M, robot.S.T @ taus[0])
+        x, v = x + Tc * v + 0.5 * Tc * Tc * a, v + Tc * a
+        vs.append(v)
+    # and the velocity decays geometrically with the damping matrix's spectral radius
+    assert np.linalg.norm(vs[-1]) <= np.linalg.norm(np.linalg.matrix_power(A, len(xs) - 1), 2) * np.linalg.norm(
+        vs[0]) * (1 + 1e-9)
+
+
+def test_stop_safely_without_raise_and_flags_after_reset():
+    inval = lambda k: 100 <= k < 400
+    for policy in ("hold", "brake", "stop"):
+        opts = IBVSPIDOptions(invalid_policy=policy, lost_timeout_s=0.05, raise_on_lost=False)
+        ctrl, robot, cam = make(options=opts)
+        vel = []
+        xs, taus = simulate(ctrl, robot, cam, T=0.6, invalid=inval, rates=True, v0=(0.2, -0.1), vel=vel)
+        after = slice(150, 402)   # past the timeout (0.099 + 0.05 s) until tracking is back (frame 402)
+        if policy == "stop":
+            assert np.all(taus[after] == 0.0)
+        else:   # the brake: −D q̇ (q̇ = S ẋ at the start of the tick)
+            qd = np.array(vel[after]) @ robot.S.T
+            np.testing.assert_allclose(taus[after], -opts.brake_damping_Nms_per_rad * qd, rtol=1e-9, atol=1e-12)
+        assert not ctrl.lost and ctrl.tracking    # re-established at frame 402: lost cleared
+        assert np.any(taus[-1] != 0.0)
+        ctrl2, robot2, cam2 = make(options=opts)
+        simulate(ctrl2, robot2, cam2, T=0.3, invalid=lambda k: k >= 100)
+        assert ctrl2.lost and ctrl2.lost_reason and not ctrl2.tracking
+        ctrl2.reset()
+        assert not ctrl2.lost and ctrl2.lost_reason == "" and not ctrl2.tracking and ctrl2.n_invalid == 0
+
+
+def test_no_integral_with_k3_zero_and_rectangle_rule_otherwise():
+    for k3 in (0.0, 5.73e-6):
+        ctrl, robot, cam = make(gains=IBVSPIDGains(k3=k3))
+        ctrl.reset()
+        X = cam.to_image(np.array([0.003, -0.002]))
+        Ysum = np.zeros(2)
+        for k in range(20):
+            t = k * 1e-3
+            ctrl.measure(t, Measurement(t, X, True))
+            ctrl.step(t, np.zeros(3), np.zeros(3))
+            log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+            Ysum += 1e-3 * np.array([log["Y1_px"], log["Y2_px"]])
+        expect = Ysum if k3 > 0 else np.zeros(2)
+        np.testing.assert_allclose(ctrl.integral, expect, rtol=1e-12, atol=0.0)
+
+
+def test_filter_after_a_gap_equals_a_fresh_filter_and_is_not_stuck_at_zero():
+    """Issue 18: after a gap the velocity estimate is nonzero a few frames later and equals a fresh filter's
+    started at rest on the first frame after the gap (a restart flag never cleared would keep ϑ = 0)."""
+    from vservo.filters import LeadFilter
+    ctrl, robot, cam = make()
+    xs, taus = simulate(ctrl, robot, cam, T=0.100, invalid=lambda k: 50 <= k < 100)   # gap: frames 50-99
+    assert not ctrl.tracking
+    Ys, vts = [], []
+    f = LeadFilter(ctrl.gains.a, 1e-3, ctrl.options.discretization)
+    for k in range(100, 110):   # the feature moves 0.5 px per frame after the gap
+        t = k * 1e-3
+        uv = cam.to_image(xs[99]) + np.array([0.5, -0.25]) * (k - 100)
+        ctrl.measure(t, Measurement(t, uv, True))
+        ctrl.step(t, np.zeros(3), np.zeros(3))
+        log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+        Ys.append((log["Y1_px"], log["Y2_px"]))
+        vts.append((log["vt1"], log["vt2"]))
+        if k == 100:
+            f.reset(Ys[0])
+        np.testing.assert_allclose(vts[-1], f.step(Ys[-1]), rtol=1e-12, atol=1e-9)
+    assert np.all(np.abs(np.array(vts[3:])) > 1.0)   # [px/s²]
+    assert ctrl.tracking
+
+
+@pytest.mark.parametrize("kw,name", [({"reacquire_frames": 0}, "reacquire_frames"),
+                                     ({"reacquire_frames": 1.5}, "reacquire_frames"),
+                                     ({"brake_damping_Nms_per_rad": -1.0}, "brake_damping_Nms_per_rad"),
+                                     ({"invalid_policy": "coast"}, "invalid_policy"),
+                                     ({"damping_threshold": -1.0}, "damping_threshold")])
+def test_bad_options_name_the_field(kw, name):
+    with pytest.raises(ParameterError, match=name):
+        IBVSPIDOptions(**kw)
