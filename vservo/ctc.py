@@ -20,6 +20,12 @@ O(δ²) ≈ 1e-10 relative, round-off ≈ 1e-11/δ), i.e. the exact directional
 derivative of the path map, not a difference of the sampled trajectory.  The
 samples are cached on the control grid (``k = round(t/dt)``, modulo the period
 for a periodic path), so the hot path is a table look-up.
+
+One implementation each: :meth:`DesiredJointMotion.at_lists` (plain floats, one
+table) with :meth:`DesiredJointMotion.at` its numpy wrapper, and
+:meth:`ComputedTorque.step` on plain floats for any number of joints, taking
+``M``, ``C ω + g`` from the model's ``ctc_terms`` (two joints, plain floats) when
+it has one, else from ``mass_matrix``/``bias``.
 """
 
 from __future__ import annotations
@@ -129,8 +135,7 @@ class DesiredJointMotion:
             n = period / self.dt_s
             if abs(n - round(n)) < 1e-9 * max(1.0, n):
                 self._n = int(round(n))
-        self._cache: dict[int, tuple] = {}
-        self._flat: dict[int, tuple] = {}
+        self._cache: dict[int, tuple] = {}   # tick (modulo the period) → (θ_d, ω_d, α_d) as lists of floats
 
     def prepare(self) -> None:
         """Fill the table of one period now (configure time) for a periodic trajectory of at
@@ -146,37 +151,30 @@ class DesiredJointMotion:
         except (AttributeError, TypeError):
             key = None
         if key is not None and key in _TABLES:
-            self._cache, self._flat = _TABLES[key]
+            self._cache = _TABLES[key]
             return
         for k in range(n):
             self.at_lists(k * self.dt_s)
         if key is not None:
             if len(_TABLES) >= _TABLES_MAX:
                 _TABLES.pop(next(iter(_TABLES)))
-            _TABLES[key] = (self._cache, self._flat)
+            _TABLES[key] = self._cache
 
-    def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(θ_d, ω_d, α_d)`` at the control tick nearest ``t_s``."""
+    def at_lists(self, t_s: float) -> tuple[list, list, list]:
+        """``(θ_d, ω_d, α_d)`` [rad, rad/s, rad/s²] at the control tick nearest ``t_s``, as lists of floats."""
         k = int(round(t_s / self.dt_s))
         key = k % self._n if self._n else k
         hit = self._cache.get(key)
         if hit is None:
             p, pd, pdd = self.trajectory.sample(key * self.dt_s)
-            hit = joint_motion(self.model, p, pd, pdd)
+            hit = tuple(np.asarray(a, dtype=float).tolist() for a in joint_motion(self.model, p, pd, pdd))
             if len(self._cache) < 2_000_000:
                 self._cache[key] = hit
         return hit
 
-    def at_lists(self, t_s: float) -> tuple[list, list, list]:
-        """:meth:`at` as lists of plain floats (cached too: the controller's hot path)."""
-        k = int(round(t_s / self.dt_s))
-        key = k % self._n if self._n else k
-        hit = self._flat.get(key)
-        if hit is None:
-            hit = tuple(np.asarray(a, dtype=float).tolist() for a in self.at(t_s))
-            if len(self._flat) < 2_000_000:
-                self._flat[key] = hit
-        return hit
+    def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`at_lists` as arrays."""
+        return tuple(np.array(a) for a in self.at_lists(t_s))  # type: ignore[return-value]
 
 
 class _JointTracker:
@@ -244,36 +242,38 @@ class ComputedTorque(_JointTracker):
         super().__init__(model, desired, control_dt_s)
 
     def step(self, t_s: float, q, qd) -> np.ndarray:
-        if self._terms is not None:
-            return self._step_floats(t_s, q, qd)
-        q, qd, qddr, e, ed = self._errors(t_s, q, qd)
-        g = self.gains
-        acc = qddr + g.kp * e + g.kv * ed
-        if g.ki:
-            self._I = self._I + self.control_dt_s * e
-            acc = acc + g.ki * self._I
-        return self.model.mass_matrix(q) @ acc + np.asarray(self.model.bias(q, qd), dtype=float)
+        """Joint torques [N·m] at the tick ``t_s`` for the encoder readings ``q`` [rad], ``qd`` [rad/s].
 
-    def _step_floats(self, t_s: float, q, qd) -> np.ndarray:
-        """:meth:`step` on plain floats: the same operations in the same order, except that
-        ``M·acc`` is summed in Python (numpy's 2×2 matmul goes through BLAS, whose FMA kernels
-        depend on the CPU: the two differ in the last bit)."""
-        (r0, r1), (rd0, rd1), (rdd0, rdd1) = self.desired.at_lists(t_s)
-        q0, q1 = q.tolist() if type(q) is np.ndarray else map(float, q)
-        w0, w1 = qd.tolist() if type(qd) is np.ndarray else map(float, qd)
-        e0, e1, ed0, ed1 = r0 - q0, r1 - q1, rd0 - w0, rd1 - w1
-        self._log = (r0, r1, rd0, rd1, rdd0, rdd1, e0, e1, ed0, ed1)
+        On plain floats; ``τ_i = Σ_j M_ij acc_j + b_i`` is summed in Python in the order of
+        the index (numpy's matmul goes through BLAS, whose FMA kernels depend on the CPU).
+        """
+        qr, qdr, qddr = self.desired.at_lists(t_s)
+        ql = q.tolist() if type(q) is np.ndarray else [float(v) for v in q]
+        wl = qd.tolist() if type(qd) is np.ndarray else [float(v) for v in qd]
+        e = [r - v for r, v in zip(qr, ql)]
+        ed = [r - v for r, v in zip(qdr, wl)]
+        self._log = (qr[0], qr[1], qdr[0], qdr[1], qddr[0], qddr[1], e[0], e[1], ed[0], ed[1])
         g = self.gains
-        a0 = rdd0 + g.kp * e0 + g.kv * ed0
-        a1 = rdd1 + g.kp * e1 + g.kv * ed1
+        kp, kv = g.kp, g.kv
+        acc = [a + kp * x + kv * y for a, x, y in zip(qddr, e, ed)]
         if g.ki:
-            I0, I1 = (0.0, 0.0) if self._I is None else self._I
             dt = self.control_dt_s
-            self._I = (I0 + dt * e0, I1 + dt * e1)
-            a0 = a0 + g.ki * self._I[0]
-            a1 = a1 + g.ki * self._I[1]
-        M00, M01, M11, b0, b1 = self._terms(q, qd)
-        return np.array([M00 * a0 + M01 * a1 + b0, M01 * a0 + M11 * a1 + b1])
+            I = [0.0] * len(e) if self._I is None else self._I
+            self._I = I = [i + dt * x for i, x in zip(I, e)]
+            acc = [a + g.ki * i for a, i in zip(acc, I)]
+        if self._terms is not None:   # two joints: M = [[M00, M01], [M01, M11]], b = C ω + g
+            M00, M01, M11, b0, b1 = self._terms(q, qd)
+            a0, a1 = acc
+            return np.array([M00 * a0 + M01 * a1 + b0, M01 * a0 + M11 * a1 + b1])
+        M = np.asarray(self.model.mass_matrix(q), dtype=float).tolist()
+        b = np.asarray(self.model.bias(q, qd), dtype=float).tolist()
+        out = []
+        for row, bi in zip(M, b):
+            t = 0.0
+            for m, a in zip(row, acc):
+                t += m * a
+            out.append(t + bi)
+        return np.array(out)
 
 
 class JointPID(_JointTracker):

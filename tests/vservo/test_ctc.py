@@ -209,3 +209,47 @@ def test_ctc_on_the_five_bar_tracks_the_circle():
             qd = qd + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
     assert emax < 2e-3      # paper's simulation: 0.014 rad; ours is the O(dt) ZOH residual only
     assert np.allclose(fb.fk(q), circ(1.0), atol=1e-3)
+
+
+class _NoFastTerms:
+    """The five-bar seen only through its public numpy API (no ``ctc_terms``): the generic path."""
+
+    def __init__(self, fb):
+        self._fb = fb
+        self.n_active = 2
+        self.params = fb.params
+
+    def __getattr__(self, name):
+        if name == "ctc_terms":
+            raise AttributeError(name)
+        return getattr(self._fb, name)
+
+
+def test_ctc_step_equals_the_law_with_numpy_on_both_model_paths():
+    """τ = M (α_d + Kp e + Kv ė + Ki ∫e) + (C ω + g), against numpy with the model's mass_matrix and bias,
+    with and without the model's plain-float ``ctc_terms`` (the two paths of the one implementation)."""
+    five_bar = pytest.importorskip("robots.five_bar")
+    fb = five_bar.five_bar()
+    circ = CartesianCircle(CartesianCircleParams(period_s=4.0))
+    gains = CTCGains(100.0, 20.0, 10.0)
+    rng = np.random.default_rng(5)
+    for model in (fb, _NoFastTerms(fb)):
+        ctrl = ComputedTorque(gains, model, circ)
+        assert (ctrl._terms is None) == isinstance(model, _NoFastTerms)
+        I = np.zeros(2)
+        for k in range(20):
+            t = k * 1e-3
+            qr, qdr, qddr = ctrl.desired.at(t)
+            q, qd = qr + rng.normal(scale=1e-2, size=2), qdr + rng.normal(scale=1e-1, size=2)
+            tau = ctrl.step(t, q, qd)
+            e, ed = qr - q, qdr - qd
+            I = I + 1e-3 * e
+            ref = fb.mass_matrix(q) @ (qddr + gains.kp * e + gains.kv * ed + gains.ki * I) + fb.bias(q, qd)
+            np.testing.assert_allclose(tau, ref, rtol=1e-12, atol=1e-14)
+
+
+def test_at_is_at_lists_as_arrays():
+    d = DesiredJointMotion(Arm2R(), CartesianCircle(CIRCLE), 1e-3)
+    for t in (0.0, 0.123, 1.999):
+        for a, b in zip(d.at(t), d.at_lists(t)):
+            assert isinstance(a, np.ndarray) and a.tolist() == b
