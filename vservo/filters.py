@@ -216,8 +216,13 @@ class FirstOrderLag:
 
     With ``e = exp(-ω dt)``: ``y_k = x_k``, ``x_{k+1} = e x_k + (1 - e) u_k``
     (the exact samples of the continuous output for a piecewise-constant input
-    that changes only at the ticks).  The reference prefilter of seed 001 is
-    ``D(s) = 20/(s+20)``: ``FirstOrderLag(20.0, control_dt)``.
+    that changes only at the ticks).  The reference prefilter of IBVS-PID is
+    ``D(s) = 20/(s+20)``: ``FirstOrderLag(20.0, control_dt)``; the stepped image
+    references of :mod:`vservo.references` use this class.
+
+    One implementation: :meth:`step` on plain floats, :meth:`update` its numpy
+    wrapper.  A fresh lag (and one after ``reset()``) starts at rest at its first
+    input (``x_0 = u_0``, so ``y_0 = u_0``); ``reset(y0)`` sets ``x = y0``.
 
     Parameters
     ----------
@@ -231,24 +236,28 @@ class FirstOrderLag:
         self.omega = check_positive("omega", omega)
         self.dt = check_positive("dt", dt)
         self.e = math.exp(-self.omega * self.dt)
-        self._x: np.ndarray | None = None
+        self._x: list[float] | None = None
 
     def reset(self, y0=None) -> None:
         """Set the output to ``y0`` (``None``: start at the first input, i.e. at rest)."""
-        self._x = None if y0 is None else np.array(y0, dtype=float)
+        self._x = None if y0 is None else [float(v) for v in np.ravel(np.asarray(y0, dtype=float)).tolist()]
 
     @property
     def output(self) -> np.ndarray | None:
-        return None if self._x is None else self._x.copy()
+        """The next output ``y_k = x_k`` (``None`` before the first input after ``reset()``)."""
+        return None if self._x is None else np.array(self._x)
+
+    def step(self, us) -> list[float]:
+        """Return ``y_k`` (list) and advance with the inputs ``us`` (sequence of floats) held for one period."""
+        x = list(us) if self._x is None else self._x
+        e = self.e
+        self._x = [e * xi + (1.0 - e) * u for xi, u in zip(x, us)]
+        return x
 
     def update(self, u) -> np.ndarray:
-        """Return ``y_k`` and advance with the input ``u_k`` held for one period."""
+        """:meth:`step` on an array: ``y_k`` with the shape of ``u``."""
         u = np.asarray(u, dtype=float)
-        if self._x is None:
-            self._x = u.copy()
-        y = self._x.copy()
-        self._x = self.e * self._x + (1.0 - self.e) * u
-        return y
+        return np.array(self.step(u.ravel().tolist())).reshape(u.shape)
 
 
 def check_method(method: str) -> str:

@@ -18,6 +18,7 @@ import numpy as np
 
 from vsbase.errors import ParameterError
 from vsbase.params import check_choice, check_finite, check_nonnegative, check_positive
+from vservo.filters import FirstOrderLag
 
 _TWO_PI = 2.0 * math.pi
 
@@ -144,7 +145,7 @@ class _Stepped:
     def __init__(self, dt_s: float, omega: float, start: tuple[float, float] | None):
         self.dt_s = check_positive("dt_s", dt_s)
         self._omega = omega
-        self._e = math.exp(-omega * self.dt_s) if omega > 0 else 0.0
+        self._lag = FirstOrderLag(omega, self.dt_s) if omega > 0 else None
         self._start = start
         self.reset()
 
@@ -155,25 +156,23 @@ class _Stepped:
         """Back to t = 0."""
         self._k = -1
         self._y = (0.0, 0.0)
-        self._x = (0.0, 0.0)
+        if self._lag is not None:
+            self._lag.reset(self._start)   # None: at rest at the first raw value
 
     def xy(self, t_s: float) -> tuple[float, float]:
         """The reference at the control tick nearest ``t_s`` [px]."""
         k = int(round(t_s / self.dt_s))
         if k < self._k:
             raise ParameterError(f"t_s = {t_s!r} is before the last call: reset() the reference first")
-        if self._omega <= 0.0:
+        lag = self._lag
+        if lag is None:
             self._k = k
             self._y = self._raw(k * self.dt_s)
             return self._y
-        e = self._e
         while self._k < k:
             self._k += 1
-            r = self._raw(self._k * self.dt_s)
-            if self._k == 0:
-                self._x = r if self._start is None else self._start
-            self._y = self._x
-            self._x = (e * self._x[0] + (1.0 - e) * r[0], e * self._x[1] + (1.0 - e) * r[1])
+            y = lag.step(self._raw(self._k * self.dt_s))
+            self._y = (y[0], y[1])
         return self._y
 
     def __call__(self, t_s: float) -> np.ndarray:

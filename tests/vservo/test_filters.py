@@ -203,3 +203,24 @@ def test_first_order_lag_is_exact_for_held_input():
     assert np.allclose(ys, 1.0 - np.exp(-20.0 * t), rtol=0, atol=1e-13)
     with pytest.raises(ParameterError, match="omega"):
         FirstOrderLag(0.0, dt)
+
+
+def test_first_order_lag_against_dlsim_fresh_start_and_output():
+    """FirstOrderLag vs scipy's exact ZOH discretisation of ω/(s+ω) + dlsim (rel. 1e-13); a fresh lag
+    starts at rest at its first input (dlsim from x0 = u0), ``output`` is the next output."""
+    dt, w = 1e-3, 20.0
+    rng = np.random.default_rng(2)
+    u = np.concatenate([np.full(50, 3.0), rng.normal(size=150)])
+    sysd = sg.cont2discrete(tuple(np.array([[v]]) for v in (-w, w, 1.0, 0.0)), dt, method="zoh")
+    ref = sg.dlsim(sysd, u, x0=[u[0]])[1][:, 0]
+    f = FirstOrderLag(w, dt)
+    assert f.output is None
+    y = []
+    for ui in u:
+        y.append(f.step([ui])[0])
+        assert f.output.shape == (1,)
+    np.testing.assert_allclose(y, ref, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(f.output, sg.dlsim(sysd, np.append(u, 0.0), x0=[u[0]])[1][-1], rtol=1e-13)
+    assert y[:50] == [3.0] * 50          # at rest at the first input: a constant stays exactly constant
+    f.reset()
+    assert f.output is None and f.update(np.array([[1.0, 2.0]])).shape == (1, 2)
