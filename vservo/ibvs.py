@@ -308,8 +308,8 @@ class IBVSPID:
             elif not self._tracking:
                 self._run += 1
                 if self._run >= self.options.reacquire_frames:
+                    self._fade_in = (t_s, 0.0 if self.lost else self._weight(t_s))  # the blind weight reached
                     self._tracking = True
-                    self._fade_in = (t_s, 0.0 if self.lost else self._weight(t_s))
                     self.lost = False
                     self.lost_reason = ""
         else:

@@ -411,3 +411,19 @@ def test_filter_after_a_gap_equals_a_fresh_filter_and_is_not_stuck_at_zero():
 def test_bad_options_name_the_field(kw, name):
     with pytest.raises(ParameterError, match=name):
         IBVSPIDOptions(**kw)
+
+
+def test_force_fades_back_in_after_reacquisition():
+    """After re-acquisition at t_r: u = φ u_law with φ = 1 − (1 − φ_r) e^{−(t−t_r)/τ_d} (no kick)."""
+    opts = IBVSPIDOptions(invalid_policy="hold", decay_tau_s=0.01, lost_timeout_s=1.0)
+    ctrl, robot, cam = make(options=opts)
+    simulate(ctrl, robot, cam, T=0.123, invalid=lambda k: 100 <= k < 120)   # valid again 120, 121, 122
+    assert ctrl.tracking
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    g = ctrl.gains
+    a2 = g.a ** 2
+    law = g.k1 * a2 * np.array([log["Y1_px"], log["Y2_px"]]) + g.k2 * a2 * np.array([log["vt1"], log["vt2"]])
+    phi_r = math.exp(-(0.122 - 0.100) / 0.01)   # the blind weight reached at t_r = 0.122 s
+    phi = 1.0 - (1.0 - phi_r) * math.exp(-(0.122 - 0.122) / 0.01)
+    np.testing.assert_allclose([log["ux_N"], log["uy_N"]], phi * law, rtol=1e-9)
+    assert log["tracking"] == 1.0
