@@ -1,13 +1,22 @@
 """The closed-loop runner: plant, camera, tracker and controller at their own rates.
 
-Timing semantics (DESIGN.md §1, declared in :class:`vservo.timing.Schedule`):
-the plant advances in ticks of ``physics_dt_s`` with the last torque held; at
-each control tick the encoders are read (quantised) and the controller
-computes a new torque, saturated at the actuator limit; a frame is captured
-every ``frame_period_s`` from the end-effector positions sampled over its
-exposure and reaches the controller ``latency_s`` later, where it is held until
-the next arrival.  At one tick the order is: blur samples, capture, arrivals,
+Timing semantics (declared in :class:`vservo.timing.Schedule`): the plant
+advances in ticks of ``physics_dt_s`` with the last torque held; at each
+control tick the encoders are read (quantised) and the controller computes a
+new torque, saturated at the actuator limit; a frame is captured every
+``frame_period_s`` from the end-effector positions sampled over its exposure
+and reaches the controller ``latency_s`` later, where it is held until the
+next arrival.  At one tick the order is: blur samples, capture, arrivals,
 control.  Every control tick is a row of the log.
+
+The loop is a :class:`Simulator` that can be driven from outside (``reset``,
+``step`` to the next control tick, ``step_frame`` to the next frame, the
+state read between steps) or run to the end (``run``; :func:`run_loop` is that
+thin loop).  Its per-tick parts are small named pieces: the camera's hold and
+delay (:class:`_Camera`), and the control tick's checks, encoders,
+controller, saturation and log row (:class:`_Control`).  The controller is
+one pluggable piece: any :class:`~vservo.interfaces.Controller`, including
+one whose torque is set from outside between steps (``vservo.envs``).
 """
 
 from __future__ import annotations
@@ -111,57 +120,241 @@ def run_loop(plant: Plant, controller: Controller, sensor: Sensor | None, option
     A :class:`~vsbase.errors.VServoError` (or any other exception) raised midway
     ends the run; it is stored in ``result.error`` and the log keeps every row
     up to the failure.  ``frame_sink(measurement, p_WE_mean)`` sees every frame.
+    Invalid timing (a period that is not a multiple of ``physics_dt_s``, a
+    controller period other than ``options.control_dt_s``) raises ParameterError
+    before the first tick.
     """
-    if abs(options.control_dt_s - controller.control_dt_s) > 1e-12:
-        raise ParameterError(f"control_dt_s = {options.control_dt_s!r} s differs from the controller's "
-                             f"{controller.control_dt_s!r} s")
-    sched = Schedule(plant.physics_dt_s, options.control_dt_s, options.duration_s,
-                     None if sensor is None else sensor.frame_period_s,
-                     0.0 if sensor is None else sensor.exposure_s,
-                     0.0 if sensor is None else sensor.latency_s,
-                     1 if sensor is None else sensor.blur_samples)
-    n = plant.n_active
-    log = RunLog(log_columns(n, controller, sensor is not None), sched.n_control_updates)
-    result = RunResult(log)
-    plant.reset(q0, qd0)
-    controller.reset()
-    if sensor is not None:
-        sensor.reset(rng)
-    Nj = 0 if options.latency_jitter_s == 0.0 else check_multiple(
-        "latency_jitter_s", options.latency_jitter_s, plant.physics_dt_s)
-    cam = None if sensor is None else _Camera(sensor, plant, controller, sched, rng, Nj, result, frame_sink)
-    ctl = _Control(plant, controller, options, cam, result)
-    h, N, Nc = sched.physics_dt_s, sched.n_total, sched.n_control
-    next_ctrl = 0
-    progress = Progress(options.duration_s, label, options.progress)
-    t_wall = time.perf_counter()
-    tick = 0
-    try:
-        while True:
-            t = tick * h
-            if cam is not None and tick == cam.next_tick:
-                cam.advance(tick, t)          # blur samples, capture, arrivals (in this order)
-            if tick == next_ctrl:
-                ctl.update(t, next_ctrl // Nc)  # encoders, controller, saturation, log row
-                next_ctrl += Nc
+    sim = Simulator(plant, controller, sensor, options, frame_sink=frame_sink, label=label)
+    sim.reset(rng, q0=q0, qd0=qd0)
+    return sim.run()
+
+
+@dataclass(frozen=True)
+class LoopState:
+    """A snapshot of the loop at a pause point (:meth:`Simulator.state`).
+
+    Attributes
+    ----------
+    t_s : float
+        Time of the pending control tick [s].
+    q, qd : ndarray
+        True active joint positions [rad] and rates [rad/s] at ``t_s``.
+    q_meas, qd_meas : ndarray
+        The encoder readings the controller gets at ``t_s`` (quantised; the
+        velocity as ``LoopOptions.encoder_velocity`` says).
+    tau_Nm : ndarray
+        The held (saturated) torque of the previous control tick [N·m].
+    p_WE_m : ndarray
+        True end-effector position (2,) [m].
+    measurement, last_valid : Measurement or None
+        The latest frame delivered to the controller, and the latest valid one.
+    frames_delivered : int
+        Frames delivered to the controller so far.
+    finished : bool
+        True when the run has ended (at ``duration_s`` or on an error).
+    """
+
+    t_s: float
+    q: np.ndarray
+    qd: np.ndarray
+    q_meas: np.ndarray
+    qd_meas: np.ndarray
+    tau_Nm: np.ndarray
+    p_WE_m: np.ndarray
+    measurement: Measurement | None
+    last_valid: Measurement | None
+    frames_delivered: int
+    finished: bool
+
+
+class Simulator:
+    """The closed loop as an object: :meth:`reset`, :meth:`step` / :meth:`step_frame`, the state, :meth:`run`.
+
+    The simulator pauses at control ticks: at a pause the camera's work at
+    that tick is done (blur samples, capture, arrivals) and the encoders are
+    read (:meth:`_Control.sense`), and the controller is still to act.
+    :meth:`step` lets it act (torque, saturation, log row), advances the plant
+    with that torque held and the camera to the next control tick, reads the
+    encoders there and pauses again.  A run is ``reset`` then steps until
+    :attr:`finished`, which :meth:`run` does in one call; the log, the events
+    and the generator's draws are the same however the run is cut into steps.
+
+    Parameters
+    ----------
+    plant, controller, sensor, options
+        As for :func:`run_loop` (``sensor`` None: no camera).
+    frame_sink : callable, optional
+        ``frame_sink(measurement, p_WE_mean)`` sees every captured frame.
+    label : str
+        Progress-bar label.
+    """
+
+    def __init__(self, plant: Plant, controller: Controller, sensor: Sensor | None, options: LoopOptions, *,
+                 frame_sink: FrameSink | None = None, label: str = ""):
+        if abs(options.control_dt_s - controller.control_dt_s) > 1e-12:
+            raise ParameterError(f"control_dt_s = {options.control_dt_s!r} s differs from the controller's "
+                                 f"{controller.control_dt_s!r} s")
+        self.sched = Schedule(plant.physics_dt_s, options.control_dt_s, options.duration_s,
+                              None if sensor is None else sensor.frame_period_s,
+                              0.0 if sensor is None else sensor.exposure_s,
+                              0.0 if sensor is None else sensor.latency_s,
+                              1 if sensor is None else sensor.blur_samples)
+        self.plant, self.controller, self.sensor, self.options = plant, controller, sensor, options
+        self.frame_sink, self.label = frame_sink, label
+        self._n_jitter = 0 if options.latency_jitter_s == 0.0 else check_multiple(
+            "latency_jitter_s", options.latency_jitter_s, plant.physics_dt_s)
+        self._h, self._N, self._Nc = self.sched.physics_dt_s, self.sched.n_total, self.sched.n_control
+        self.result: RunResult | None = None
+        self.finished = True
+        self.tick = 0
+
+    # ------------------------------------------------------------------ driving
+    def reset(self, rng: np.random.Generator, *, q0=None, qd0=None) -> None:
+        """Start a new run: plant at ``q0, qd0``, controller and sensor reset, ``rng`` the run's generator.
+
+        Pauses at the first control tick (t = 0); a fault there is stored as in :meth:`step`."""
+        n = self.plant.n_active
+        self.result = result = RunResult(RunLog(log_columns(n, self.controller, self.sensor is not None),
+                                                self.sched.n_control_updates))
+        self.plant.reset(q0, qd0)
+        self.controller.reset()
+        if self.sensor is not None:
+            self.sensor.reset(rng)
+        self._cam = None if self.sensor is None else _Camera(
+            self.sensor, self.plant, self.controller, self.sched, rng, self._n_jitter, result, self.frame_sink)
+        self._ctl = _Control(self.plant, self.controller, self.options, self._cam, result)
+        self._progress = Progress(self.options.duration_s, self.label, self.options.progress)
+        self.tick, self._next_ctrl, self.finished = 0, 0, False
+        t0 = time.perf_counter()
+        try:
+            if self._cam is not None and self._cam.next_tick == 0:
+                self._cam.advance(0, 0.0)     # blur samples, capture, arrivals (in this order)
+            self._ctl.sense(0.0, 0)
+        except Exception as exc:  # noqa: BLE001 - stored, the caller decides (the log is kept)
+            self._fail(exc)
+        finally:
+            result.wall_s += time.perf_counter() - t0
+
+    def step(self, n_updates: int = 1) -> bool:
+        """Let the controller act at this control tick and advance to the next one; ``n_updates`` times.
+
+        Returns False once the run has :attr:`finished` (at ``duration_s``, or on
+        a fault: stored in ``result.error`` with an ``error`` event, as
+        :func:`run_loop` does).  KeyboardInterrupt propagates.
+        """
+        if self.finished:
+            raise RuntimeError("the run has finished (or was never started): call reset() first")
+        t0 = time.perf_counter()
+        try:
+            self._advance(n_updates)
+        except Exception as exc:  # noqa: BLE001 - stored, the caller decides (the log is kept)
+            self._fail(exc)
+        finally:
+            self.result.wall_s += time.perf_counter() - t0
+            self.result.sim_s = self.tick * self._h
+            if self.finished:
+                self._progress.close()
+        return not self.finished
+
+    def step_frame(self) -> bool:
+        """Step control ticks until a new frame has reached the controller (pauses at the control
+        tick that first uses it); returns False once the run has finished."""
+        if self._cam is None:
+            raise ParameterError("step_frame() is not allowed: this loop has no camera (sensor = None)")
+        n = self._cam.n_arrived
+        while self._cam.n_arrived == n and self.step():
+            pass
+        return not self.finished
+
+    def run(self) -> RunResult:
+        """Step to the end (``duration_s``, or a fault) and return the :class:`RunResult`.
+
+        Ctrl-C is a fault like any other: ``RunInterrupted``, the log up to that tick kept."""
+        try:
+            if not self.finished:
+                self.step(self.sched.n_control_updates)
+        except KeyboardInterrupt:
+            self._fail(RunInterrupted(f"interrupted by the user at t = {self.tick * self._h:.4f} s"),
+                       "interrupted", "Ctrl-C")
+        finally:
+            self._progress.close()
+        return self.result
+
+    def _advance(self, n: int) -> None:
+        """``n`` control updates from the pending tick; then pause at the next control tick or finish."""
+        ctl, cam, plant, progress = self._ctl, self._cam, self.plant, self._progress
+        act, sense, plant_step = ctl.act, ctl.sense, plant.step
+        h, N, Nc = self._h, self._N, self._Nc
+        tick, next_ctrl = self.tick, self._next_ctrl
+        try:
+            while n > 0:
+                t = tick * h
+                act(t)                                   # controller, saturation, log row
                 progress.update(t)
-            if tick >= N:
-                break
-            nxt = next_ctrl if cam is None or next_ctrl < cam.next_tick else cam.next_tick
-            nxt = N if N < nxt else nxt
-            plant.step(ctl.tau, nxt - tick)
-            tick = nxt
-    except KeyboardInterrupt:  # Ctrl-C: a fault like any other, the log up to here is kept
-        result.error = RunInterrupted(f"interrupted by the user at t = {tick * h:.4f} s")
-        result.events.append({"t_s": tick * h, "kind": "interrupted", "detail": "Ctrl-C"})
-    except Exception as exc:  # noqa: BLE001 - stored, the caller decides (the log is kept)
-        result.error = exc
-        result.events.append({"t_s": tick * h, "kind": "error", "detail": f"{type(exc).__name__}: {exc}"})
-    finally:
-        progress.close()
-        result.wall_s = time.perf_counter() - t_wall
-        result.sim_s = tick * h
-    return result
+                next_ctrl += Nc
+                n -= 1
+                while True:                              # to the next control tick: torque held
+                    if tick >= N:
+                        self.finished = True
+                        return
+                    nxt = next_ctrl if cam is None or next_ctrl < cam.next_tick else cam.next_tick
+                    nxt = N if N < nxt else nxt
+                    plant_step(ctl.tau, nxt - tick)
+                    tick = nxt
+                    t = tick * h
+                    if cam is not None and tick == cam.next_tick:
+                        cam.advance(tick, t)             # blur samples, capture, arrivals (in this order)
+                    if tick == next_ctrl:
+                        sense(t, next_ctrl // Nc)        # state checks, encoders
+                        break
+        finally:
+            self.tick, self._next_ctrl = tick, next_ctrl
+
+    def _fail(self, exc: BaseException, kind: str = "error", detail: str | None = None) -> None:
+        t = self.tick * self._h
+        self.result.error = exc
+        self.result.events.append({"t_s": t, "kind": kind,
+                                   "detail": f"{type(exc).__name__}: {exc}" if detail is None else detail})
+        self.result.sim_s = t
+        self.finished = True
+
+    # ------------------------------------------------------------------ state
+    @property
+    def t_s(self) -> float:
+        """Time of the pending control tick (the end of the run once finished) [s]."""
+        return self.tick * self._h
+
+    @property
+    def log(self) -> RunLog:
+        return self.result.log
+
+    @property
+    def tau_Nm(self) -> np.ndarray:
+        """The held (saturated) torque [N·m]."""
+        return self._ctl.tau
+
+    @property
+    def measurement(self) -> Measurement | None:
+        """The latest frame delivered to the controller (None before the first)."""
+        return None if self._cam is None else self._cam.last
+
+    @property
+    def last_valid(self) -> Measurement | None:
+        """The latest valid frame delivered to the controller (None before the first)."""
+        return None if self._cam is None else self._cam.last_valid
+
+    @property
+    def frames_delivered(self) -> int:
+        return 0 if self._cam is None else self._cam.n_arrived
+
+    def state(self) -> LoopState:
+        """A snapshot of the pause point (arrays are copies)."""
+        c = self._ctl
+        return LoopState(t_s=self.t_s, q=np.array(c.q, dtype=float), qd=np.array(c.qd, dtype=float),
+                         q_meas=np.array(c.q_m, dtype=float), qd_meas=np.array(c.qd_m, dtype=float),
+                         tau_Nm=np.array(c.tau, dtype=float), p_WE_m=np.array(c.xy(), dtype=float),
+                         measurement=self.measurement, last_valid=self.last_valid,
+                         frames_delivered=self.frames_delivered, finished=self.finished)
 
 
 def fast_method(obj, fast: str, *slow: str):
@@ -200,7 +393,9 @@ class _Camera:
 
     ``next_tick`` is the next tick at which something is due; :meth:`advance`
     does everything due at that tick and leaves ``held`` (the last arrived
-    frame's ``u_px, v_px, valid, frame_t_s``) for the log.
+    frame's ``u_px, v_px, valid, frame_t_s``) for the log, ``last`` and
+    ``last_valid`` (the latest arrived and the latest valid measurement) and
+    ``n_arrived`` (frames delivered so far) for whoever reads the state.
     """
 
     def __init__(self, sensor: Sensor, plant: Plant, controller: Controller, sched: Schedule,
@@ -219,6 +414,9 @@ class _Camera:
         self.samples: list[tuple] = []
         self.was_valid = True
         self.next_tick = self.due[0]
+        self.last: Measurement | None = None
+        self.last_valid: Measurement | None = None
+        self.n_arrived = 0
 
     def advance(self, tick: int, t: float) -> None:
         due = self.due
@@ -262,6 +460,10 @@ class _Camera:
     def _arrive(self, t: float, m: Measurement) -> None:
         self.controller.measure(t, m)
         self.held = [m.uv_px[0], m.uv_px[1], float(m.valid), m.t_capture_s]
+        self.last = m
+        self.n_arrived += 1
+        if m.valid:
+            self.last_valid = m
         if m.valid != self.was_valid:
             self.result.events.append({"t_s": t, "kind": "marker_found" if m.valid else "marker_lost",
                                        "detail": m.reason})
@@ -272,7 +474,9 @@ class _Control:
     """One control tick: state checks, encoders, the controller, saturation and the log row.
 
     Works on plain floats (the plant's state as lists, the torque clipped per
-    joint) and leaves the held torque in ``tau`` for the plant.
+    joint) and leaves the held torque in ``tau`` for the plant.  A tick is
+    :meth:`sense` (checks and encoders: ``q, qd`` true, ``q_m, qd_m`` read)
+    then :meth:`act` (controller, saturation, log row); :meth:`update` does both.
     """
 
     def __init__(self, plant: Plant, controller: Controller, options: LoopOptions, cam: _Camera | None,
@@ -290,8 +494,15 @@ class _Control:
             lambda: (np.asarray(plant.q, dtype=float).tolist(), np.asarray(plant.qd, dtype=float).tolist()))
         self.tau = np.zeros(n)
         self.was_saturated = False
+        self.q = self.qd = self.q_m = self.qd_m = None
 
     def update(self, t: float, k: int) -> None:
+        """The whole control tick ``k`` at ``t`` [s]."""
+        self.sense(t, k)
+        self.act(t)
+
+    def sense(self, t: float, k: int) -> None:
+        """State checks (non-finite state, loop-closure gap every ``n_gap`` ticks), then the encoders."""
         plant = self.plant
         q, qd = self.state()
         if not (_all_finite(q) and _all_finite(qd)):
@@ -301,8 +512,12 @@ class _Control:
             if gap > self.options.max_loop_gap_m:
                 raise SimulationDiverged(f"loop-closure gap {gap * 1e3:.3g} mm at t = {t:.4f} s exceeds "
                                          f"max_loop_gap_m = {self.options.max_loop_gap_m * 1e3:.3g} mm")
-        q_m, qd_m = self.encoders.read(q, qd)
-        tau, saturated = self._saturate(self.controller.step(t, q_m, qd_m), t)
+        self.q, self.qd = q, qd
+        self.q_m, self.qd_m = self.encoders.read(q, qd)
+
+    def act(self, t: float) -> None:
+        """The controller on the sensed readings, saturation (counted, with events) and the log row."""
+        tau, saturated = self._saturate(self.controller.step(t, self.q_m, self.qd_m), t)
         self.result.saturated_ticks += saturated
         if saturated != self.was_saturated:
             self.result.events.append({"t_s": t, "kind": "saturation_start" if saturated
@@ -310,7 +525,7 @@ class _Control:
             self.was_saturated = saturated
         x, y = self.xy()
         held = self.cam.held if self.cam is not None else ()
-        self.result.log.append([t, *q, *qd, *tau, float(saturated), x, y, *held,
+        self.result.log.append([t, *self.q, *self.qd, *tau, float(saturated), x, y, *held,
                                 *self.controller.log_values()])
 
     def _saturate(self, tau_cmd, t: float) -> tuple[list, bool]:

@@ -1,6 +1,6 @@
 """The loop's periodic updates, declared as integer ticks of the physics period.
 
-Every periodic update of the loop (DESIGN.md §1) is declared here with its
+Every periodic update of the loop is declared here with its
 period, and every period must be an integer multiple of ``physics_dt_s``:
 
 =================  ==========================  ==============================
