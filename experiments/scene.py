@@ -105,23 +105,28 @@ class CameraVideo:
         self.n += 1
 
     def _annotate(self, m: Measurement) -> np.ndarray:
-        z = self.zoom
-        img = cv2.resize(m.frame, None, fx=z, fy=z, interpolation=cv2.INTER_NEAREST)
-        img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img
-
-        def px(uv):  # pixel centre (u, v) in the zoomed image
-            return (int(round((uv[0] + 0.5) * z - 0.5)), int(round((uv[1] + 0.5) * z - 0.5)))
-
-        ref = self.reference_px()
-        if np.all(np.isfinite(ref)):
-            cv2.drawMarker(img, px(ref), (0, 220, 0), cv2.MARKER_CROSS, 4 * z, 1)
-        if m.valid:
-            cv2.circle(img, px(m.uv_px), 2 * z, (0, 0, 255), 1, cv2.LINE_AA)
-        label = f"t = {m.t_capture_s:6.3f} s" + ("" if m.valid else f"  INVALID: {m.reason[:30]}")
-        cv2.putText(img, label, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
-        return img
+        return annotate_frame(m, self.reference_px(), self.zoom)
 
     def close(self) -> list[Path]:
         self.raw.close()
         self.overlay.close()
         return [self.raw.path, self.raw.sidecar, self.overlay.path, self.overlay.sidecar]
+
+
+def annotate_frame(m: Measurement, reference_px, zoom: int = 4) -> np.ndarray:
+    """The ``camera.mp4`` overlay of one frame: ``m.frame`` enlarged ``zoom`` times (BGR, uint8), with the
+    reference ``(u*, v*)`` [px] as a green cross, a valid centroid as a red circle and the capture time."""
+    z = zoom
+    img = cv2.resize(m.frame, None, fx=z, fy=z, interpolation=cv2.INTER_NEAREST)
+    img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img
+
+    def px(uv):  # pixel centre (u, v) in the zoomed image
+        return (int(round((uv[0] + 0.5) * z - 0.5)), int(round((uv[1] + 0.5) * z - 0.5)))
+
+    if np.all(np.isfinite(reference_px)):
+        cv2.drawMarker(img, px(reference_px), (0, 220, 0), cv2.MARKER_CROSS, 4 * z, 1)
+    if m.valid:
+        cv2.circle(img, px(m.uv_px), 2 * z, (0, 0, 255), 1, cv2.LINE_AA)
+    label = f"t = {m.t_capture_s:6.3f} s" + ("" if m.valid else f"  INVALID: {m.reason[:30]}")
+    cv2.putText(img, label, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+    return img

@@ -329,6 +329,16 @@ class Simulator:
         return self.result.log
 
     @property
+    def q_meas(self) -> np.ndarray:
+        """The encoder positions read at the pause (what the controller gets next; do not modify)."""
+        return self._ctl.q_m
+
+    @property
+    def qd_meas(self) -> np.ndarray:
+        """The encoder velocities read at the pause (do not modify)."""
+        return self._ctl.qd_m
+
+    @property
     def tau_Nm(self) -> np.ndarray:
         """The held (saturated) torque [N·m]."""
         return self._ctl.tau

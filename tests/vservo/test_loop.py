@@ -6,7 +6,7 @@ import pytest
 from robots.point_mass import PointMassParams, PointMassPlant
 from tests.vservo.stubs import GroundTruthSensor, ImagePD, ScriptedController
 from vsbase.errors import ParameterError, TrackingLost
-from vservo.loop import LoopOptions, run_loop
+from vservo.loop import LoopOptions, Simulator, run_loop
 
 H = 1e-4  # physics period [s]
 
@@ -154,3 +154,116 @@ def test_loop_gap_divergence_stops_run():
     assert isinstance(res.error, SimulationDiverged) and "loop-closure gap" in str(res.error)
     # checked every gap_check_period_s = 10 ms: stops at the first check at or after 50 ms
     assert res.log["t_s"][-1] == pytest.approx(0.049)
+
+
+# ----------------------------------------------------------------------------- the steppable simulator
+def _noisy_run_parts(jitter_s=1e-3):
+    sensor = GroundTruthSensor(fps=250.0, latency_s=4e-3, exposure_s=2e-3, blur_samples=3, noise_px=0.5)
+    return (_plant(damping_N_s_per_m=0.1), ImagePD([80.0, 50.0]), sensor,
+            LoopOptions(duration_s=0.2, latency_jitter_s=jitter_s))
+
+
+@pytest.mark.parametrize("cut", [1, 3, 7, 1000])
+def test_stepping_in_any_cut_gives_the_run_loop_log(cut):
+    ref = run_loop(*_noisy_run_parts(), np.random.default_rng(5))
+    sim = Simulator(*_noisy_run_parts())
+    sim.reset(np.random.default_rng(5))
+    steps = 0
+    while sim.step(cut):
+        steps += 1
+    assert steps == (200 // cut if 201 % cut else 201 // cut - 1)  # 201 control updates in all
+    res = sim.result
+    assert res.error is None and sim.finished
+    assert np.array_equal(res.log.data, ref.log.data, equal_nan=True)
+    assert res.events == ref.events and res.frames == ref.frames and res.sim_s == ref.sim_s == pytest.approx(0.2)
+
+
+def test_pause_point_state_is_what_the_controller_gets_next():
+    sim = Simulator(*_noisy_run_parts(jitter_s=0.0))
+    sim.reset(np.random.default_rng(1), q0=[0.01, -0.02], qd0=[0.05, 0.0])
+    ctrl = sim.controller
+    seen = []
+    orig = ctrl.step
+
+    def spy(t, q, qd):
+        seen.append((t, q.copy(), qd.copy()))
+        return orig(t, q, qd)
+    ctrl.step = spy
+    for k in range(30):
+        s = sim.state()
+        assert s.t_s == pytest.approx(k * 1e-3, abs=1e-15)
+        np.testing.assert_array_equal(s.q, sim.plant.q)      # the plant has not moved since the pause
+        sim.step()
+        t, q_m, qd_m = seen[-1]
+        assert t == s.t_s
+        np.testing.assert_array_equal(q_m, s.q_meas)
+        np.testing.assert_array_equal(qd_m, s.qd_meas)
+    # frames captured every 4 ms arrive 4 ms later: at 29 ms the frame of 24 ms is the latest
+    s = sim.state()
+    assert s.frames_delivered == 7 and s.measurement.t_capture_s == pytest.approx(24e-3)
+    assert s.last_valid is s.measurement
+
+
+def test_step_frame_pauses_where_a_new_frame_is_first_used():
+    sim = Simulator(*_noisy_run_parts(jitter_s=0.0))
+    sim.reset(np.random.default_rng(0))
+    times = []
+    while sim.step_frame():
+        times.append(sim.t_s)
+        assert sim.measurement.t_capture_s == pytest.approx(sim.t_s - 4e-3)
+    # arrivals at 4, 8, ..., 200 ms: the last pauses at the final control tick, still to act
+    np.testing.assert_allclose(times, np.arange(1, 51) * 4e-3, atol=1e-12)
+    assert sim.result.log.n_rows == 201
+
+
+def test_an_outside_torque_is_held_and_saturated_as_the_runner_does():
+    class Outside:
+        """The torque is set between steps: the controller as one pluggable piece."""
+        log_columns = ()
+        control_dt_s = 1e-3
+        tau = np.zeros(2)
+
+        def reset(self):
+            pass
+
+        def measure(self, t, m):
+            pass
+
+        def step(self, t, q, qd):
+            return self.tau
+
+        def log_values(self):
+            return ()
+
+    ctrl = Outside()
+    sim = Simulator(_plant(force_max_N=1.0), ctrl, None, LoopOptions(duration_s=0.1))
+    sim.reset(np.random.default_rng(0))
+    for k in range(100):
+        ctrl.tau = np.array([2.0 if k < 50 else 0.2, 0.0])   # 50 ticks over the limit
+        assert sim.step()
+    sim.step()   # the last control update (t = 0.1 s) ends the run
+    assert sim.finished and sim.result.saturated_ticks == 50
+    # 1 N for 50 ms, then 0.2 N for 50 ms on 0.2 kg from rest: v(0.1) = 5 * 0.05 + 1 * 0.05
+    np.testing.assert_allclose(sim.result.log["tau1"][:50], 1.0)
+    assert sim.plant.qd[0] == pytest.approx(0.3, rel=1e-12)
+
+
+def test_a_fault_while_stepping_is_stored_and_the_run_ends():
+    ctrl = ScriptedController(lambda t: [0.1, 0.0], fail_at_s=0.01, error=TrackingLost("marker gone"))
+    sim = Simulator(_plant(), ctrl, GroundTruthSensor(), LoopOptions(duration_s=0.2))
+    sim.reset(np.random.default_rng(0))
+    while sim.step(4):
+        pass
+    assert isinstance(sim.result.error, TrackingLost) and sim.t_s == pytest.approx(0.01)
+    assert sim.result.log.n_rows == 10 and sim.result.events[-1]["kind"] == "error"
+    with pytest.raises(RuntimeError, match="reset"):
+        sim.step()
+    sim.reset(np.random.default_rng(0))   # a new run on the same parts
+    assert sim.result.error is None and sim.result.log.n_rows == 0 and sim.step()
+
+
+def test_step_frame_needs_a_camera():
+    sim = Simulator(_plant(), ScriptedController(lambda t: [0, 0]), None, LoopOptions(duration_s=0.01))
+    sim.reset(np.random.default_rng(0))
+    with pytest.raises(ParameterError, match="no camera"):
+        sim.step_frame()
