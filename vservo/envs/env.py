@@ -171,14 +171,17 @@ class VServoEnv(gym.Env):
         exp = registry.get(experiment)
         self.experiment = exp
         self.config = cfg = resolve_config(exp, config)
+        self.agent_dt_s = check_positive("agent_dt_s", agent_dt_s)
+        self._m = check_multiple("agent_dt_s", agent_dt_s, cfg.control_dt_s, "control_dt_s")
+        if obs_type == "image" and not cfg.camera.render:
+            raise ParameterError("obs_type = 'image' is not allowed with camera.render = false: no image is made "
+                                 "(set camera.render = true, or obs_type = 'features')")
         self.setup = setup = exp.build(cfg)
         law = setup.controller
         if setup.sensor is None or not hasattr(getattr(law, "reference", None), "xy"):
             raise ParameterError(f"experiment = {experiment!r} is not allowed: the environment needs an "
                                  "experiment with a camera and an image reference (square, square-fivebar)")
         control_dt = setup.options.control_dt_s
-        self.agent_dt_s = check_positive("agent_dt_s", agent_dt_s)
-        self._m = check_multiple("agent_dt_s", agent_dt_s, control_dt, "control_dt_s")
         self.metadata = {**self.metadata, "render_fps": 1.0 / agent_dt_s}
         plant, model = setup.plant, law.model
         n = plant.n_active
@@ -191,17 +194,10 @@ class VServoEnv(gym.Env):
             damping_threshold=getattr(law_opts, "damping_threshold", DEFAULT_DAMPING_THRESHOLD),
             lost_timeout_s=getattr(ccfg, "lost_timeout_s", None))
         self.reference = law.reference
-        # the inner camera sensor keeps a copy of each image only when someone looks at it
-        camera_sensor = getattr(setup.sensor, "sensor", setup.sensor)
-        self._wants_image = obs_type == "image" or render_mode == "rgb_array"
+        # the camera sensor keeps a copy of each image only when someone looks at it
+        self._wants_image = cfg.camera.render and (obs_type == "image" or render_mode == "rgb_array")
         if self._wants_image:
-            if not getattr(camera_sensor, "render", False):
-                what = f"obs_type = {obs_type!r}" if obs_type == "image" else f"render_mode = {render_mode!r}"
-                if obs_type == "image":
-                    raise ParameterError(f"{what} is not allowed with camera.render = false: no image is made "
-                                         "(set camera.render = true, or obs_type = 'features')")
-            else:
-                camera_sensor.keep_frame = True
+            getattr(setup.sensor, "sensor", setup.sensor).keep_frame = True
         options = dataclasses.replace(setup.options, progress=False)
         self._sim = Simulator(plant, self._actor, setup.sensor, options, label=exp.name)
         self._N = self._sim.sched.n_total
