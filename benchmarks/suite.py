@@ -10,7 +10,10 @@ loading its cached kernels and other one-off costs).  The per-update figures reu
 (:mod:`benchmarks.bench_robots`, :mod:`benchmarks.bench_control`,
 :mod:`benchmarks.bench_camera`); the accuracy figures repeat the robots tests'
 comparisons of the pymunk plants against the analytic models
-(:mod:`robots.reference`) at the plants' default settings.
+(:mod:`robots.reference`) at the plants' default settings.  The Gymnasium
+figures (:mod:`benchmarks.bench_gym`, with the ``gym`` extra) compare
+stepping ``vservo/Square-v0`` with the IBVS-PID policy at 1 ms against the
+runner, and measure the async vector environment's throughput.
 """
 
 from __future__ import annotations
@@ -24,12 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import bench_camera, bench_control, bench_robots
+from benchmarks import bench_camera, bench_control, bench_gym, bench_robots
 
 #: issue 7's targets on the 2-core reference machine
 TARGETS = {"square.realtime_factor": (">=", 20.0), "circle.realtime_factor": (">=", 30.0),
            "plant_us_per_ms": ("<=", 30.0), "terms_us": ("<=", 20.0), "ibvs_us": ("<=", 15.0),
-           "ctc_us": ("<=", 25.0), "render_track_128_us": ("<=", 30.0), "track_640x480_fps": (">=", 2000.0)}
+           "ctc_us": ("<=", 25.0), "render_track_128_us": ("<=", 30.0), "track_640x480_fps": (">=", 2000.0),
+           "gym.env_to_runner": ("<=", 1.2)}
 
 REALTIME_CASES = (("square", "square", ()), ("square_no_render", "square", ("camera.render=false",)),
                   ("square_fivebar", "square-fivebar", ()), ("circle", "circle", ()))
@@ -235,11 +239,11 @@ def accuracy(duration_s: float = 2.0) -> dict:
 # ----------------------------------------------------------------------------- the suite
 #: run lengths and repeats: full (< 5 min), quick (< 60 s), tiny (the unit test: seconds, rough)
 SIZES = {"full": dict(repeats=5, run_s=2.0, updates=5000, frames=2000, frame_run_s=0.6, video_frames=400,
-                      video_repeats=3, swing_s=2.0),
+                      video_repeats=3, swing_s=2.0, gym_steps=1000),
          "quick": dict(repeats=3, run_s=1.0, updates=1000, frames=400, frame_run_s=0.2, video_frames=100,
-                       video_repeats=1, swing_s=1.0),
+                       video_repeats=1, swing_s=1.0, gym_steps=300),
          "tiny": dict(repeats=1, run_s=0.05, updates=100, frames=40, frame_run_s=0.02, video_frames=12,
-                      video_repeats=1, swing_s=0.05)}
+                      video_repeats=1, swing_s=0.05, gym_steps=10)}
 
 
 def run(quick: bool = False, size: str | None = None) -> dict:
@@ -257,6 +261,7 @@ def run(quick: bool = False, size: str | None = None) -> dict:
     out["per_update"] = per_update(z)
     out["tracker"] = tracker_throughput(z["video_frames"], z["video_repeats"])
     out["accuracy"] = accuracy(z["swing_s"])
+    out["gym"] = bench_gym.run(duration_s=z["run_s"], repeats=z["repeats"], steps=z["gym_steps"])
     out["targets"] = {k: list(v) for k, v in TARGETS.items()}
     out["suite_s"] = time.perf_counter() - t0
     return out
@@ -284,6 +289,17 @@ def rows(r: dict) -> list[tuple[str, str, str]]:
     for size, v in r["tracker"].items():
         out.append((f"track {size} FFV1 video (ROI)", f"{v['track_fps']:.0f} frames/s",
                     tgt("track_640x480_fps") if size == "640x480" else ""))
+    g = r["gym"]
+    if "skipped" in g:
+        out.append(("gym vservo/Square-v0", g["skipped"], ""))
+    else:
+        out += [("gym env vs runner, IBVS-PID at 1 ms [per sim ms]",
+                 f"{g['env_us_per_sim_ms']:.1f} / {g['runner_us_per_sim_ms']:.1f} µs", ""),
+                ("  env / runner", f"{g['env_to_runner']:.3f} ({100 * (g['env_to_runner'] - 1):+.1f} %)",
+                 tgt("gym.env_to_runner")),
+                (f"gym async vector env, {g['vector']['num_envs']} workers",
+                 f"{g['vector']['async_steps_per_s']:.0f} steps/s", ""),
+                ("  one env, same steps", f"{g['vector']['single_steps_per_s']:.0f} steps/s", "")]
     a = r["accuracy"]
     out += [(f"five-bar vs model, {a['duration_s']:g} s swing", f"{a['five_bar_max_angle_error_rad']:.2e} rad", ""),
             (f"3-RRR vs model, {a['duration_s']:g} s", f"{a['three_rrr_max_ee_error_m'] * 1e3:.2e} mm", ""),

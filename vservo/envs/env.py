@@ -186,6 +186,7 @@ class VServoEnv(gym.Env):
         plant, model = setup.plant, law.model
         n = plant.n_active
         self._tau_max = np.broadcast_to(np.asarray(plant.tau_max_Nm, dtype=float), (n,)).tolist()
+        self._inv_tau_max2 = [1.0 / (m * m) for m in self._tau_max]
         ccfg = getattr(cfg, "controller", None)
         law_opts = getattr(law, "options", None)
         self._actor = ExternalAction(
@@ -257,13 +258,15 @@ class VServoEnv(gym.Env):
         truncated = not terminated and (sim.finished or sim.tick >= self._N)
         self._done = terminated or truncated
         obs, e = self._observation()
-        tau, tm = sim.tau_Nm.tolist(), self._tau_max
-        reward = -e - self.torque_penalty * sum((t / m) ** 2 for t, m in zip(tau, tm))
+        penalty = 0.0
+        for t, w in zip(sim.tau_Nm.tolist(), self._inv_tau_max2):
+            penalty += t * t * w
+        new = events[n_events:]
         info = {"t_s": sim.t_s, "frames": sim.frames_delivered - n_frames,
-                "events": [dict(ev) for ev in events[n_events:]], "image_error_px": e}
+                "events": [dict(ev) for ev in new] if new else [], "image_error_px": e}
         if terminated:
             info["error"] = f"{type(err).__name__}: {err}"
-        return obs, reward, terminated, truncated, info
+        return obs, -e - self.torque_penalty * penalty, terminated, truncated, info
 
     def render(self):
         """The annotated camera frame (RGB, uint8, 4× the image), as ``--video`` draws ``camera.mp4``."""
@@ -309,15 +312,19 @@ class VServoEnv(gym.Env):
         return self.setup.certificate
 
     def _check_action(self, action) -> list[float]:
-        try:
-            a = np.asarray(action, dtype=float)
-        except (TypeError, ValueError):
-            raise ParameterError(f"action = {action!r} is not allowed: expected {self._shape} numbers") from None
-        if a.shape != self._shape:
-            what = "a Cartesian force [N]" if self.action_type == "force" else "joint torques [N·m]"
-            raise ParameterError(f"action of shape {a.shape} is not allowed: expected {what} of shape {self._shape}")
-        vals = a.tolist()
-        if not all(map(math.isfinite, vals)):
+        if type(action) is np.ndarray and action.dtype == np.float64 and action.shape == self._shape:
+            vals = action.tolist()
+        else:
+            try:
+                a = np.asarray(action, dtype=float)
+            except (TypeError, ValueError):
+                raise ParameterError(f"action = {action!r} is not allowed: expected {self._shape} numbers") from None
+            if a.shape != self._shape:
+                what = "a Cartesian force [N]" if self.action_type == "force" else "joint torques [N·m]"
+                raise ParameterError(f"action of shape {a.shape} is not allowed: expected {what} of shape "
+                                     f"{self._shape}")
+            vals = a.tolist()
+        if not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):   # a finite sum: finite terms
             raise ParameterError(f"action = {vals} is not allowed: expected finite numbers")
         return vals
 
@@ -328,14 +335,13 @@ class VServoEnv(gym.Env):
         m, lv = sim.measurement, sim.last_valid
         ref = self.reference.xy(t)
         if lv is None:
-            feats, e = (0.0, 0.0), 0.0
+            feats, e = np.zeros(2), 0.0
         else:
-            feats = lv.uv_px.tolist()
+            feats = lv.uv_px.copy()
             e = math.hypot(ref[0] - feats[0], ref[1] - feats[1])
-        obs = {"features_px": np.array(feats), "valid": int(m is not None and m.valid),
+        obs = {"features_px": feats, "valid": int(m is not None and m.valid),
                "age_s": np.array([t if m is None else max(0.0, t - m.t_capture_s)]),
-               "reference_px": np.array(ref), "q_rad": np.array(sim.q_meas, dtype=float),
-               "qd_rad_s": np.array(sim.qd_meas, dtype=float)}
+               "reference_px": np.array(ref), "q_rad": sim.q_meas.copy(), "qd_rad_s": sim.qd_meas.copy()}
         if self._wants_image and m is not None and m.frame is not None:
             self._image = m.frame
         if self.obs_type == "image":
