@@ -205,6 +205,8 @@ class Simulator:
             "latency_jitter_s", options.latency_jitter_s, plant.physics_dt_s)
         self._h, self._N, self._Nc = self.sched.physics_dt_s, self.sched.n_total, self.sched.n_control
         self.result: RunResult | None = None
+        self._cam: _Camera | None = None
+        self._ctl: _Control | None = None
         self.finished = True
         self.tick = 0
 
@@ -286,9 +288,9 @@ class Simulator:
         act, sense, plant_step = ctl.act, ctl.sense, plant.step
         h, N, Nc = self._h, self._N, self._Nc
         tick, next_ctrl = self.tick, self._next_ctrl
+        t = tick * h
         try:
             while n > 0:
-                t = tick * h
                 act(t)                                   # controller, saturation, log row
                 progress.update(t)
                 next_ctrl += Nc
@@ -360,6 +362,8 @@ class Simulator:
     def state(self) -> LoopState:
         """A snapshot of the pause point (arrays are copies)."""
         c = self._ctl
+        if c is None:
+            raise RuntimeError("the simulator has not been started: call reset() first")
         return LoopState(t_s=self.t_s, q=np.array(c.q, dtype=float), qd=np.array(c.qd, dtype=float),
                          q_meas=np.array(c.q_m, dtype=float), qd_meas=np.array(c.qd_m, dtype=float),
                          tau_Nm=np.array(c.tau, dtype=float), p_WE_m=np.array(c.xy(), dtype=float),
@@ -527,16 +531,17 @@ class _Control:
 
     def act(self, t: float) -> None:
         """The controller on the sensed readings, saturation (counted, with events) and the log row."""
+        result = self.result
         tau, saturated = self._saturate(self.controller.step(t, self.q_m, self.qd_m), t)
-        self.result.saturated_ticks += saturated
+        result.saturated_ticks += saturated
         if saturated != self.was_saturated:
-            self.result.events.append({"t_s": t, "kind": "saturation_start" if saturated
-                                       else "saturation_end", "detail": ""})
+            result.events.append({"t_s": t, "kind": "saturation_start" if saturated
+                                  else "saturation_end", "detail": ""})
             self.was_saturated = saturated
         x, y = self.xy()
         held = self.cam.held if self.cam is not None else ()
-        self.result.log.append([t, *self.q, *self.qd, *tau, float(saturated), x, y, *held,
-                                *self.controller.log_values()])
+        result.log.append([t, *self.q, *self.qd, *tau, float(saturated), x, y, *held,
+                           *self.controller.log_values()])
 
     def _saturate(self, tau_cmd, t: float) -> tuple[list, bool]:
         """Clip the commanded torques to the actuator limits; sets ``self.tau``."""

@@ -229,6 +229,7 @@ class VServoEnv(gym.Env):
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """A new episode from the experiment's start configuration (``options`` is not used)."""
         if seed is None and self._np_random is None:
             seed = self.config.seed      # the first episode is the run of `vservo run` with this seed
         super().reset(seed=seed)
