@@ -1,0 +1,57 @@
+"""vservo as Gymnasium environments (``pip install 'vservo[gym]'``).
+
+Importing this package registers
+
+* ``vservo/Square-v0``: seed 001's square references, IBVS-PID's lab on the
+  3-RRR in the horizontal plane (experiment ``square``);
+* ``vservo/SquareFiveBar-v0``: the same on the five-bar in the vertical
+  plane (experiment ``square-fivebar``);
+
+and the same ids without the namespace, so that
+``gymnasium.make("vservo.envs:Square-v0")`` works without an import.
+Keyword arguments are the configuration keys of ``vservo run --set``
+(``**{"camera.fps": 250.0, "faults.drop_prob": 0.1}``) and the
+environment's own (:class:`VServoEnv`: ``action_type``, ``obs_type``,
+``agent_dt_s``, ``torque_penalty``, ``force_max_N``, ``render_mode``).
+
+Example: a Cartesian PD on the image features, written by a user (the package's tests run it)::
+
+    import gymnasium as gym
+    import numpy as np
+    import vservo.envs  # noqa: F401 - registers the environments
+
+    env = gym.make("vservo/Square-v0", duration_s=2.0)
+    R = env.unwrapped.image_to_world          # image error [px] -> direction in the robot's plane
+    kp, kd = 0.08, 0.01                        # N/px, N·s/px
+    obs, info = env.reset(seed=0)
+    e_prev, t_prev, de = None, 0.0, np.zeros(2)
+    done = False
+    while not done:
+        e = obs["reference_px"] - obs["features_px"]          # image error [px]
+        if info["frames"] and obs["valid"]:                    # a new frame: difference the error
+            if e_prev is not None:
+                de = (e - e_prev) / (info["t_s"] - t_prev)
+            e_prev, t_prev = e, info["t_s"]
+        force = R @ (kp * e + kd * de) if e_prev is not None else np.zeros(2)
+        obs, reward, terminated, truncated, info = env.step(force)
+        done = terminated or truncated
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from vservo.envs.actions import ACTION_TYPES, ExternalAction
+from vservo.envs.env import ENV_ARGUMENTS, OBS_TYPES, VServoEnv, force_limit_N, resolve_config
+from vservo.envs.policies import IBVSPIDPolicy
+
+__all__ = ["ACTION_TYPES", "OBS_TYPES", "ENV_ARGUMENTS", "ENVIRONMENTS", "ExternalAction", "IBVSPIDPolicy",
+           "VServoEnv", "force_limit_N", "resolve_config"]
+
+#: environment name -> experiment
+ENVIRONMENTS = {"Square-v0": "square", "SquareFiveBar-v0": "square-fivebar"}
+
+for _name, _experiment in ENVIRONMENTS.items():
+    for _id in (f"vservo/{_name}", _name):
+        if _id not in registry:
+            register(id=_id, entry_point="vservo.envs.env:VServoEnv", kwargs={"experiment": _experiment})
