@@ -40,6 +40,17 @@ What a run does when something goes wrong, and what it records (``events`` in
   frame): :class:`~vsbase.errors.TrackingLost`; the run stops at that control
   tick — no torque is commanded from then on — with status ``fault``, an
   ``error`` event, the log up to the stop, and exit 4.
+* **Left the safety region** (``safety.radius_m``, :class:`SafetyConfig`):
+  the end-effector further than the radius from its start — a run-away, for
+  instance under a fault that starves the controller of frames.  Checked at
+  every control tick before the controller acts; the run stops at that tick
+  (:class:`~vsbase.errors.LeftSafeRegion`) with a ``left_safe_region`` event,
+  an ``error`` event, the log up to the stop, status ``fault``, and exit 4.
+  The region is checked at configure time to be reachable and
+  well-conditioned everywhere (``cond(S) ≤ 1e3``) and to hold the
+  reference (else exit 2), so the fence always trips before the model could
+  fail: a model error during a run (``UnreachablePoint``, a singular ``S``)
+  is a bug to report, never the normal end of a fault.
 * **Singularity reached at run time** (:class:`~vsbase.errors.SingularConfiguration`
   from the model, or any other lab error the model raises mid-run, such as
   joint angles no longer consistent with the closed chain) and **plant
@@ -356,3 +367,28 @@ class FaultConfig:
         # rounded so that 0.2 + 0.1 ends the window at 0.3, not 0.30000000000000004 (a frame later)
         end = round(self.occlusion_start_s + self.occlusion_duration_s, 12)
         return ((self.occlusion_start_s, end),)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """The safety region (:mod:`vservo.safety`): a disc about the end-effector's start position.
+
+    Attributes
+    ----------
+    enabled : bool
+        Check the region at every control tick (false: no fence; a run-away then
+        ends wherever the model or the plant first fails).
+    radius_m : float
+        Radius [m] of the disc about the start, in (0, 1].  The default, 18 mm,
+        holds the square references (corners 12.6 mm from the start) and the
+        largest excursion of the documented runs (16.1 mm, under
+        ``robot.disturbance``) with about 2 mm to spare, and keeps a stopped
+        run-away within 20 mm of its start.  Both robots are far from their
+        workspace boundary and singularities there (``cond(S) ≤ 1.4``).
+    """
+
+    enabled: bool = True
+    radius_m: float = 0.018
+
+    def __post_init__(self) -> None:
+        check_range("safety.radius_m", self.radius_m, 0.0, 1.0, lo_open=True)

@@ -21,6 +21,7 @@ from experiments.config import (
     FaultConfig,
     IBVSConfig,
     RobotConfig,
+    SafetyConfig,
     SquareReferenceConfig,
     check_common,
     check_timing,
@@ -34,6 +35,7 @@ from vservo.certificate import certify
 from vservo.experiment import Experiment, Setup
 from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
 from vservo.loop import LoopOptions, RunResult
+from vservo.safety import SafetyRegion, check_workspace
 from vservo.timing import Schedule
 
 #: the runner's and the camera's bare names → the configuration keys that set them
@@ -60,6 +62,7 @@ class SquareConfig:
     robot: RobotConfig = RobotConfig()
     faults: FaultConfig = FaultConfig()
     model: ThreeRRRParams = ThreeRRRParams()  #: the robot's parameter set (DESIGN.md §3 defaults)
+    safety: SafetyConfig = SafetyConfig()
 
     def __post_init__(self) -> None:
         check_common(self.duration_s, self.seed, self.physics_dt_s, self.control_dt_s)
@@ -116,6 +119,26 @@ def check_reference(model, cam_cfg: CameraConfig, img_pts: np.ndarray, world_pts
                                  f"{model.name} (cond(S) = {cond:.3g} > 1e3)")
 
 
+def safety_region(model, cfg: SafetyConfig, start_m, reference_m: np.ndarray) -> SafetyRegion | None:
+    """The run's safety region about ``start_m`` [m], checked against the robot and the reference.
+
+    Refused (ParameterError naming ``safety.radius_m``) when part of the disc is
+    unreachable or near a singularity, or when the reference (``reference_m``,
+    the certified region's points [m]) leaves it.
+    """
+    if not cfg.enabled:
+        return None
+    region = SafetyRegion((float(start_m[0]), float(start_m[1])), cfg.radius_m)
+    check_workspace(model, region)
+    d = np.hypot(reference_m[:, 0] - region.center_m[0], reference_m[:, 1] - region.center_m[1])
+    if d.max() > cfg.radius_m:
+        raise ParameterError(
+            f"safety.radius_m = {cfg.radius_m!r} is not allowed with this reference: the reference region "
+            f"(reference.amplitude_px + 2 px) reaches {d.max() * 1e3:.1f} mm from the start; give a radius "
+            f"above {d.max():.4f} m (or a smaller reference.amplitude_px)")
+    return region
+
+
 def check_marker(cam_cfg: CameraConfig, h_px_per_m: float, tracker: TrackerParams | None = None) -> None:
     """Refuse a marker the tracker would reject in every frame (too few or too many pixels)."""
     tracker = TrackerParams() if tracker is None else tracker
@@ -160,6 +183,7 @@ class SquareExperiment(Experiment):
         img_pts, world_pts = _region(true_planar, center, r.amplitude_px + 2.0)
         check_reference(model, cfg.camera, img_pts, world_pts, r.amplitude_px)
         check_marker(cfg.camera, true_planar.h_px_per_m)
+        safety = safety_region(model, cfg.safety, p0, world_pts)
         frame_period = 1.0 / cfg.camera.fps
         with config_keys(_KEYS):  # the runner's schedule, checked now rather than after the files are opened
             Schedule(cfg.physics_dt_s, cfg.control_dt_s, cfg.duration_s, frame_period, cfg.camera.exposure_s,
@@ -208,7 +232,7 @@ class SquareExperiment(Experiment):
 
         return Setup(plant=plant, controller=ctrl, sensor=SceneSensor(sensor, plant, cfg.camera.draw_links),
                      options=LoopOptions(duration_s=cfg.duration_s, control_dt_s=cfg.control_dt_s,
-                                         latency_jitter_s=f.latency_jitter_s),
+                                         latency_jitter_s=f.latency_jitter_s, safety=safety),
                      seed=cfg.seed, robot=model.name, controller_name="ibvs_pid", q0=q0,
                      certificate=cert, notes=notes, video=video if cfg.camera.render else None,
                      extra={"camera_planar": {"h_px_per_m": true_planar.h_px_per_m,
@@ -216,6 +240,7 @@ class SquareExperiment(Experiment):
                                               "handedness": true_planar.handedness,
                                               "c_px": list(true_planar.c_px)},
                             "reference_center_px": center.tolist(),
+                            "safety_region": None if safety is None else safety.to_dict(),
                             "integral_time_constant_s": gains.k1 / gains.k3 if gains.k3 > 0 else None,
                             "headline": ["rise_time_s", "overshoot_pct", "settling_time_s",
                                          "steady_state_error_px", "max_error_before_switch_px",

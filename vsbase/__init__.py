@@ -9,6 +9,7 @@ declaring frozen, validated parameter dataclasses without ``robots`` or
 from vsbase.errors import (
     ConfigurationRefused,
     FrameSourceError,
+    LeftSafeRegion,
     ParameterError,
     RunInterrupted,
     SimulationDiverged,
@@ -22,6 +23,7 @@ __all__ = [
     "VServoError",
     "ParameterError",
     "TrackingLost",
+    "LeftSafeRegion",
     "SingularConfiguration",
     "UnreachablePoint",
     "SimulationDiverged",

@@ -9,11 +9,12 @@
     ├── ConfigurationRefused             a configuration the stability certificate refuses
     ├── SingularConfiguration            the robot is at (or too near) a singularity
     ├── TrackingLost                     the marker was lost for longer than the policy allows
+    ├── LeftSafeRegion                   the end-effector left the run's safety region
     ├── SimulationDiverged               NaN state, loop-closure gap past tolerance, ...
     └── RunInterrupted                   the user stopped the run (Ctrl-C); the log is kept
 
 The CLI maps ``ParameterError`` to exit code 2, ``ConfigurationRefused`` to 3 and
-the run-time faults (``TrackingLost``, ``SimulationDiverged``,
+the run-time faults (``TrackingLost``, ``LeftSafeRegion``, ``SimulationDiverged``,
 ``SingularConfiguration`` raised during a run) to 4, ``RunInterrupted`` to 130.
 """
 
@@ -58,3 +59,7 @@ class SimulationDiverged(VServoError):
 
 class RunInterrupted(VServoError):
     """The user interrupted a run (Ctrl-C); the log up to that point is kept."""
+
+
+class LeftSafeRegion(VServoError):
+    """The end-effector left the run's safety region (:mod:`vservo.safety`); the run stops there."""

@@ -26,6 +26,7 @@ from vservo.encoders import EncoderReader
 from vservo.interfaces import Controller, Measurement, Plant, Sensor
 from vservo.progress import Progress
 from vservo.runlog import RunLog
+from vservo.safety import SafetyRegion
 from vservo.timing import Schedule
 
 
@@ -52,6 +53,9 @@ class LoopOptions:
         arrive in capture order (a late frame holds back the next).
     progress : bool or None
         Progress bar on stderr; None: only when stderr is a terminal.
+    safety : SafetyRegion or None
+        Workspace fence checked at every control tick before the controller
+        (:mod:`vservo.safety`); None: none.
     """
 
     duration_s: float = 1.0
@@ -62,6 +66,7 @@ class LoopOptions:
     gap_check_period_s: float = 0.01
     latency_jitter_s: float = 0.0
     progress: bool | None = None
+    safety: SafetyRegion | None = None
 
     def __post_init__(self) -> None:
         check_positive("duration_s", self.duration_s)
@@ -290,6 +295,7 @@ class _Control:
             lambda: (np.asarray(plant.q, dtype=float).tolist(), np.asarray(plant.qd, dtype=float).tolist()))
         self.tau = np.zeros(n)
         self.was_saturated = False
+        self.safety = options.safety
 
     def update(self, t: float, k: int) -> None:
         plant = self.plant
@@ -301,6 +307,9 @@ class _Control:
             if gap > self.options.max_loop_gap_m:
                 raise SimulationDiverged(f"loop-closure gap {gap * 1e3:.3g} mm at t = {t:.4f} s exceeds "
                                          f"max_loop_gap_m = {self.options.max_loop_gap_m * 1e3:.3g} mm")
+        x, y = self.xy()
+        if self.safety is not None:  # the fence, before the controller can use a state it cannot handle
+            self.safety.check(t, x, y, self.result.events)
         q_m, qd_m = self.encoders.read(q, qd)
         tau, saturated = self._saturate(self.controller.step(t, q_m, qd_m), t)
         self.result.saturated_ticks += saturated
@@ -308,7 +317,6 @@ class _Control:
             self.result.events.append({"t_s": t, "kind": "saturation_start" if saturated
                                        else "saturation_end", "detail": ""})
             self.was_saturated = saturated
-        x, y = self.xy()
         held = self.cam.held if self.cam is not None else ()
         self.result.log.append([t, *q, *qd, *tau, float(saturated), x, y, *held,
                                 *self.controller.log_values()])
