@@ -314,11 +314,17 @@ def format_table(r: dict) -> str:
 
 
 def main(json_path: str | os.PathLike | None = None, quick: bool = False, size: str | None = None) -> dict:
-    """Run the suite, print the table and, with ``json_path``, write the figures as JSON."""
+    """Run the suite, print the table and, with ``json_path``, write the figures as JSON.
+
+    ``json_path`` is checked first (ParameterError, before anything is measured)
+    and written atomically."""
+    from vservo.session import check_output_file, write_text_atomic
+    if json_path is not None:
+        check_output_file(json_path, "--json")
     r = run(quick=quick, size=size)
     print(format_table(r))
     if json_path is not None:
-        Path(json_path).write_text(json.dumps(r, indent=2, allow_nan=False, default=_jsonable) + "\n")
+        write_text_atomic(json_path, json.dumps(r, indent=2, allow_nan=False, default=_jsonable) + "\n")
     return r
 
 

@@ -17,15 +17,19 @@ from pathlib import Path
 
 from vsbase.errors import ConfigurationRefused, ParameterError, VServoError
 from vservo import experiment as registry
+from vservo import interrupt
 from vservo.session import (
     EXIT_FAULT,
     EXIT_INTERRUPTED,
     EXIT_INVALID,
     EXIT_OK,
     EXIT_REFUSED,
+    check_output_file,
     clear_previous_run,
     default_out_dir,
     execute,
+    prepare_out_dir,
+    remove_if_empty,
 )
 
 EPILOG = """\
@@ -92,8 +96,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="run a grid of configurations in parallel, one directory per point",
                        description="Run the Cartesian product of --grid values; writes one run directory "
-                       "per point and sweep.csv (grid values, status, metrics) into --out. A failing point "
-                       "is recorded and the sweep goes on; the exit code is then 4.")
+                       "per point and sweep.csv (grid values, state, status, metrics) into --out. A failing "
+                       "point is recorded and the sweep goes on. Exit 4 if any point failed, else 3 if any was "
+                       "refused by the certificate; Ctrl-C stops the sweep (rows finished / interrupted / "
+                       "not run) with exit 130.")
     p.add_argument("name", help="experiment name")
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="values of one configuration key; repeat for more axes")
@@ -122,15 +128,34 @@ def _cmd_list(args) -> int:
     return EXIT_OK
 
 
+def _results_dir(arg: str | None, name: str) -> tuple[Path, bool]:
+    """The results directory, created before any work (exit 2 at once if it cannot be); and whether it is new.
+
+    Without ``--out``: a new, unique ``runs/<name>-<timestamp>/`` (never shared by two runs)."""
+    if arg is None:
+        return default_out_dir(name), True
+    out = Path(arg)
+    existed = out.exists()
+    prepare_out_dir(out)
+    return out, not existed
+
+
 def _cmd_run(args) -> int:
     exp = registry.get(args.name)
     if hasattr(exp, "replay"):
         raise ParameterError(f"{exp.name} is not a closed-loop run: use `vservo {exp.name} SOURCE`")
     cfg = exp.resolve_config(args.config, args.sets)
-    out = Path(args.out) if args.out else default_out_dir(exp.name)
-    clear_previous_run(out, args.force)
-    outcome = execute(exp, cfg, out, video=args.video, uncertified=args.uncertified,
-                      progress=False if args.quiet else None, plots=not args.no_plots)
+    out, created = _results_dir(args.out, exp.name)
+    try:
+        clear_previous_run(out, args.force)
+        with interrupt.sigint_guard(), interrupt.guarded():
+            outcome = execute(exp, cfg, out, video=args.video, uncertified=args.uncertified,
+                              progress=False if args.quiet else None, plots=not args.no_plots)
+            late_stop = interrupt.requested()
+    except (ParameterError, KeyboardInterrupt):
+        if created:
+            remove_if_empty(out)
+        raise
     s = outcome.summary
     if outcome.exit_code == EXIT_REFUSED:
         return EXIT_REFUSED
@@ -139,6 +164,9 @@ def _cmd_run(args) -> int:
         print(f"  {key:<28} {format_value(s[key])}")
     if s.get("error"):
         print(f"run-time fault: {s['error']}", file=sys.stderr)
+    if late_stop and outcome.exit_code != EXIT_INTERRUPTED:
+        print("vservo: interrupted while writing the results (they are complete)", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return outcome.exit_code
 
 
@@ -174,8 +202,13 @@ def _cmd_replay(args) -> int:
     sets = list(args.sets) + [f"source={args.source}"] + ([f"fps={args.fps!r}"] if args.fps is not None else [])
     sets += [f"max_frames={args.max_frames}"] if args.max_frames is not None else []
     cfg = exp.resolve_config(args.config, sets)
-    out = Path(args.out) if args.out else default_out_dir("replay")
-    summary = exp.replay(cfg, out)
+    out, created = _results_dir(args.out, "replay")
+    try:
+        summary = exp.replay(cfg, out)
+    except BaseException:
+        if created:
+            remove_if_empty(out)
+        raise
     print(f"results in {out}")
     for key in summary.get("headline", []):
         print(f"  {key:<28} {format_value(summary[key])}")
@@ -187,22 +220,36 @@ def _cmd_sweep(args) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers = {args.workers} is not allowed: expected an integer >= 1")
-    out = Path(args.out) if args.out else default_out_dir(f"sweep-{args.name}")
-    rows = sweep(args.name, args.grid, out, sets=args.sets, config_file=args.config,
-                 workers=args.workers, scheduler=args.scheduler, uncertified=args.uncertified,
-                 plots=not args.no_plots)
-    failed = [r for r in rows if r.get("exit_code") not in (0, 3)]
-    refused = sum(r.get("exit_code") == 3 for r in rows)
-    print(f"{len(rows)} points, {len(failed)} failed, {refused} refused by the certificate; "
-          f"table in {out / 'sweep.csv'}")
+    out, created = _results_dir(args.out, f"sweep-{args.name}")
+    try:
+        rows = sweep(args.name, args.grid, out, sets=args.sets, config_file=args.config,
+                     workers=args.workers, scheduler=args.scheduler, uncertified=args.uncertified,
+                     plots=not args.no_plots)
+    except BaseException:
+        if created:
+            remove_if_empty(out)
+        raise
+    done = [r for r in rows if r["state"] == "finished"]
+    failed = [r for r in done if r.get("exit_code") not in (0, 3)]
+    refused = sum(r.get("exit_code") == 3 for r in done)
+    stopped = len(rows) - len(done)
+    text = f"{len(rows)} points: {len(failed)} failed, {refused} refused by the certificate"
+    if stopped:
+        n_int = sum(r["state"] == "interrupted" for r in rows)
+        text += f"; interrupted: {len(done)} finished, {n_int} interrupted, {stopped - n_int} not run"
+    print(f"{text}; table in {out / 'sweep.csv'}")
     for r in failed:
         print(f"  point {r['point']} ({r['dir']}): {r.get('error')}")
-    return EXIT_FAULT if failed else EXIT_OK
+    if stopped:
+        return EXIT_INTERRUPTED
+    return EXIT_FAULT if failed else EXIT_REFUSED if refused else EXIT_OK
 
 
 def _cmd_bench(args) -> int:
+    if args.json is not None:
+        check_output_file(args.json, "--json")  # before importing (and running) anything heavy
     from benchmarks import suite
-    suite.main(json_path=args.json, quick=args.quick)
+    suite.main(json_path=args.json, quick=args.quick)  # checks --json before measuring anything
     return EXIT_OK
 
 

@@ -12,10 +12,13 @@ exit 3) or ``invalid`` (refused by the runner before the first tick: exit 2);
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+import os
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -26,6 +29,7 @@ import numpy as np
 from vsbase.errors import ConfigurationRefused, ParameterError, RunInterrupted, VServoError
 from vsbase.jsonable import jsonable
 from vsbase.params import dump_toml, to_mapping
+from vservo import interrupt
 from vservo.experiment import Experiment, Setup
 from vservo.loop import RunResult, run_loop
 
@@ -43,14 +47,35 @@ class Outcome:
 
 
 def default_out_dir(name: str, root: str | Path = "runs") -> Path:
-    """``runs/<name>-<YYYYmmdd-HHMMSS>/`` (a numeric suffix if it exists)."""
-    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    out = Path(root) / f"{name}-{stamp}"
-    k = 1
-    while out.exists():
-        out = Path(root) / f"{name}-{stamp}-{k}"
-        k += 1
-    return out
+    """Create and return a new, unique ``runs/<name>-<YYYYmmdd-HHMMSS-ffffff>[-k]/``.
+
+    The directory is made with one ``mkdir`` that fails if it exists (atomic on
+    POSIX), trying the counter ``k = 1, 2, ...`` after a collision, so two runs
+    started at the same moment, in one process or several, never share one.
+    """
+    base = Path(root)
+    try:
+        base.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"the results folder {str(base)!r} cannot be created: {exc.strerror or exc}") from None
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S-%f")
+    for k in range(10000):
+        out = base / (f"{name}-{stamp}" if k == 0 else f"{name}-{stamp}-{k}")
+        try:
+            out.mkdir()
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise ParameterError(f"the results directory {str(out)!r} cannot be created: "
+                                 f"{exc.strerror or exc}") from None
+        return out
+    raise ParameterError(f"no free results directory {name}-{stamp}-k under {str(base)!r}")
+
+
+def remove_if_empty(out: Path) -> None:
+    """Remove ``out`` when it is an empty directory (one made for a run refused before writing anything)."""
+    with contextlib.suppress(OSError):
+        out.rmdir()
 
 
 def prepare_out_dir(out_dir: str | Path, what: str = "--out") -> Path:
@@ -63,6 +88,21 @@ def prepare_out_dir(out_dir: str | Path, what: str = "--out") -> Path:
     except OSError as exc:
         raise ParameterError(f"{what} {str(out)!r} cannot be created: {exc.strerror or exc}") from None
     return out
+
+
+def check_output_file(path: str | Path, what: str = "--json") -> Path:
+    """Refuse (ParameterError) an output file that could not be written, before any work is done.
+
+    Its folder must exist and be writable, and the path must not be a directory."""
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise ParameterError(f"{what} {str(p)!r} is not allowed: it is a directory; give a file name")
+    if not parent.is_dir():
+        raise ParameterError(f"{what} {str(p)!r} is not allowed: the folder {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise ParameterError(f"{what} {str(p)!r} is not allowed: no permission to write there")
+    return p
 
 
 RUN_FILES = ("config.toml", "summary.json", "log.csv", "log.npz", "events.csv", "camera.mp4",
@@ -97,12 +137,37 @@ def event_counts(events: list[dict]) -> dict[str, int]:
     return counts
 
 
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary name beside ``path`` to write to; renamed onto ``path`` (``os.replace``) when the block ends.
+
+    Readers see either the previous file or the complete new one, never a
+    half-written file; if the block raises, the temporary file is removed.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (:func:`atomic_path`)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
 def write_json(path: Path, data: dict) -> None:
-    path.write_text(json.dumps(jsonable(data), indent=2) + "\n")
+    """``data`` as indented JSON, written atomically."""
+    write_text_atomic(path, json.dumps(jsonable(data), indent=2) + "\n")
 
 
 def write_events(path: Path, events: list[dict]) -> None:
-    with path.open("w", newline="") as fh:
+    """``events.csv``: ``t_s,kind,detail``, written atomically."""
+    with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["t_s", "kind", "detail"])
         for e in events:
@@ -110,7 +175,7 @@ def write_events(path: Path, events: list[dict]) -> None:
 
 
 def _write_config(out: Path, exp: Experiment, cfg: Any) -> None:
-    (out / "config.toml").write_text(dump_toml(
+    write_text_atomic(out / "config.toml", dump_toml(
         to_mapping(cfg), header=f"vservo run {exp.name}: fully resolved configuration"))
 
 
@@ -162,15 +227,29 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
 
     sink = setup.video(out) if (video and setup.video is not None) else None
     rng = np.random.default_rng(setup.seed)
+    result = None
     try:
         result = run_loop(setup.plant, setup.controller, setup.sensor, setup.options, rng,
                           q0=setup.q0, qd0=setup.qd0, frame_sink=sink, label=exp.name)
+        interrupt.begin_writing()  # a stop request from now on waits until the files are complete
     except ParameterError as exc:  # refused by the runner before the first tick
         if sink is not None:
             sink.close()
         summary.update(status="invalid", error=f"{type(exc).__name__}: {exc}")
         write_json(out / "summary.json", summary)
         raise
+    except KeyboardInterrupt:  # arrived just after the loop ended: its result is complete, write it
+        if result is None:
+            raise
+        interrupt.begin_writing()
+    try:
+        return _write_results(exp, cfg, setup, result, out, summary, sink, plots)
+    finally:
+        interrupt.end_writing()
+
+
+def _write_results(exp: Experiment, cfg: Any, setup: Setup, result: RunResult, out: Path,
+                   summary: dict[str, Any], sink, plots: bool) -> Outcome:
     err = result.error
     summary.update(
         status="ok" if err is None else "fault",
@@ -182,13 +261,17 @@ def execute(exp: Experiment, cfg: Any, out_dir: str | Path, *, video: bool = Fal
         saturated_fraction=result.saturated_ticks / max(result.control_ticks, 1),
         event_counts=event_counts(result.events), events=result.events)
     t_post = time.perf_counter()
+    interrupted = isinstance(err, RunInterrupted)
+    if interrupted and plots:
+        summary["notes"].append("interrupted: the figures are left out (log.csv holds every tick up to the stop)")
     try:
-        result.log.to_csv(out / "log.csv")
+        with atomic_path(out / "log.csv") as tmp:
+            result.log.to_csv(tmp)
         write_events(out / "events.csv", result.events)
         files = [] if sink is None else sink.close()
         if result.log.n_rows > 1:
             summary.update(exp.metrics(cfg, setup, result))
-            if plots:
+            if plots and not interrupted:
                 files += exp.plots(cfg, setup, result, out)
         summary["files"] = sorted(str(Path(f).name) for f in files)
     except Exception as exc:  # noqa: BLE001 - the summary records it, then it propagates

@@ -10,12 +10,15 @@ same configuration gives the same log as a run made alone.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
 import os
 import re
+import signal
 import sys
 import time
+import uuid
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -25,6 +28,8 @@ from typing import Any
 from vsbase.errors import ParameterError
 from vsbase.params import parse_assignment
 from vservo import experiment as registry
+from vservo import interrupt
+from vservo.session import atomic_path, prepare_out_dir
 
 
 @dataclass(frozen=True)
@@ -69,26 +74,56 @@ def expand(grid: list[tuple[str, list[str]]], out_root: Path) -> list[SweepPoint
     return points
 
 
+#: a point's state in ``sweep.csv``
+STATES = ("finished", "interrupted", "not run")
+#: how long [s] an interrupted sweep waits for its running points to write their files before it ends them
+STOP_GRACE_S = 3.5
+
+
+def _row(point: SweepPoint, state: str) -> dict[str, Any]:
+    row: dict[str, Any] = {"point": point.index, "dir": Path(point.out_dir).name, "state": state}
+    row.update({k: v for k, v in point.grid})
+    return row
+
+
 def run_point(name: str, point: SweepPoint, sets: tuple[str, ...], config_file: str | None,
-              uncertified: bool, plots: bool = True) -> dict[str, Any]:
-    """Run one point (in a worker); never raises: the error is in the returned row."""
+              uncertified: bool, plots: bool = True, token: str = "") -> dict[str, Any]:
+    """Run one point (in a worker); never raises: the error is in the returned row.
+
+    The row's ``state`` is ``finished`` (whatever its exit code), ``interrupted``
+    (stopped by Ctrl-C or the sweep's stop: exit 130, the log up to the stop
+    kept) or ``not run`` (the sweep ``token`` was stopped before it started).
+    """
     from vservo.session import execute
 
-    row: dict[str, Any] = {"point": point.index, "dir": Path(point.out_dir).name}
-    row.update({k: v for k, v in point.grid})
+    if interrupt.stopped(token):
+        return _row(point, "not run")
+    row = _row(point, "finished")
     t0 = time.perf_counter()
     try:
-        exp = registry.get(name)
-        cfg = exp.resolve_config(config_file, list(sets) + [f"{k}={v}" for k, v in point.grid])
-        outcome = execute(exp, cfg, point.out_dir, uncertified=uncertified, progress=False, plots=plots,
-                          echo=lambda s: None)
-        row["exit_code"] = outcome.exit_code
-        row.update(_scalars(outcome.summary))
-    except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
-        row.update(exit_code=2 if isinstance(exc, ParameterError) else 4, status="fault",
-                   error=f"{type(exc).__name__}: {exc}")
+        with interrupt.guarded(token):
+            try:
+                exp = registry.get(name)
+                cfg = exp.resolve_config(config_file, list(sets) + [f"{k}={v}" for k, v in point.grid])
+                outcome = execute(exp, cfg, point.out_dir, uncertified=uncertified, progress=False, plots=plots,
+                                  echo=lambda s: None)
+                row["exit_code"] = outcome.exit_code
+                row.update(_scalars(outcome.summary))
+                if outcome.exit_code == 130:
+                    row["state"] = "interrupted"
+            except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
+                row.update(exit_code=2 if isinstance(exc, ParameterError) else 4, status="fault",
+                           error=f"{type(exc).__name__}: {exc}")
+    except KeyboardInterrupt:  # stopped before its loop started (or just after it ended, before any file)
+        row.update(state="interrupted", exit_code=130, status="fault",
+                   error="RunInterrupted: stopped before the run's files were written")
     row["point_wall_s"] = time.perf_counter() - t0
     return row
+
+
+def _worker_init() -> None:
+    """Process-pool workers: SIGINT interrupts the running point and stops this worker's later ones."""
+    interrupt.install_sigint(worker=True)
 
 
 def _scalars(summary: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -121,6 +156,12 @@ def sweep(name: str, grid_items: Sequence[str], out_root: str | Path, *, sets: S
 
     Every point's configuration is validated before any run starts, so a
     typo in ``--grid`` is refused (ParameterError) without running anything.
+    ``sweep.csv`` is rewritten (atomically) as each point finishes.  Ctrl-C
+    (KeyboardInterrupt in the calling thread) cancels the points not started,
+    interrupts the running ones (their logs up to then are kept) and waits at
+    most :data:`STOP_GRACE_S` for them; every row then has its ``state``
+    (:data:`STATES`), and the sweep returns normally (check for rows not
+    ``finished``).
     """
     exp = registry.get(name)
     grid = parse_grid(grid_items)
@@ -128,31 +169,113 @@ def sweep(name: str, grid_items: Sequence[str], out_root: str | Path, *, sets: S
     points = expand(grid, out)
     for p in points:  # validate up front: invalid values are input errors, not failed points
         exp.resolve_config(config_file, list(sets) + [f"{k}={v}" for k, v in p.grid])
-    out.mkdir(parents=True, exist_ok=True)
-    args = [(name, p, tuple(sets), config_file, uncertified, plots) for p in points]
-    t0 = time.perf_counter()
-    rows: list[dict[str, Any]] = []
+    prepare_out_dir(out)
+    token = uuid.uuid4().hex
+    args = [(name, p, tuple(sets), config_file, uncertified, plots, token) for p in points]
+    table = _Table(out / "sweep.csv", points, [k for k, _ in grid])
     if scheduler:
-        rows = _run_dask(scheduler, args, t0)
+        _run_dask(scheduler, args, table, token)
     elif (workers or os.cpu_count() or 1) == 1:
-        for i, a in enumerate(args):
-            rows.append(run_point(*a))
-            _progress(i + 1, len(args), t0)
+        _run_serial(args, table)
     else:
-        with ProcessPoolExecutor(max_workers=workers or os.cpu_count()) as pool:
-            futures = [pool.submit(run_point, *a) for a in args]
-            for i, f in enumerate(as_completed(futures)):
-                rows.append(f.result())
-                _progress(i + 1, len(args), t0)
-    rows.sort(key=lambda r: r["point"])
-    write_sweep_csv(out / "sweep.csv", rows, [k for k, _ in grid])
-    return rows
+        _run_pool(workers or os.cpu_count() or 1, args, table)
+    table.finish()
+    return table.rows()
 
 
-def _run_dask(address: str, args: list[tuple], t0: float) -> list[dict[str, Any]]:
+class _Table:
+    """The sweep's rows by point, ``sweep.csv`` rewritten atomically on every change."""
+
+    def __init__(self, path: Path, points: list[SweepPoint], grid_keys: list[str]):
+        self.path, self.points, self.grid_keys = path, points, grid_keys
+        self.by_point: dict[int, dict[str, Any]] = {}
+        self.t0 = time.perf_counter()
+
+    def add(self, row: dict[str, Any]) -> None:
+        self.by_point[row["point"]] = row
+        _progress(len(self.by_point), len(self.points), self.t0)
+        self.write("pending")
+
+    def missing(self) -> list[SweepPoint]:
+        return [p for p in self.points if p.index not in self.by_point]
+
+    def rows(self, fill: str = "not run") -> list[dict[str, Any]]:
+        return [self.by_point.get(p.index) or _row(p, fill) for p in self.points]
+
+    def write(self, fill: str = "not run") -> None:
+        write_sweep_csv(self.path, self.rows(fill), self.grid_keys)
+
+    def finish(self) -> None:
+        if sys.stderr.isatty() and len(self.by_point) < len(self.points):
+            sys.stderr.write("\n")
+        self.write()
+
+
+def _run_serial(args: list[tuple], table: _Table) -> None:
+    with interrupt.sigint_guard():
+        try:
+            for a in args:
+                row = run_point(*a)
+                table.add(row)
+                if row["state"] == "interrupted":
+                    break
+        except KeyboardInterrupt:  # between two points
+            pass
+
+
+def _run_pool(n_workers: int, args: list[tuple], table: _Table) -> None:
+    pool = ProcessPoolExecutor(max_workers=n_workers, initializer=_worker_init)
+    futures = {pool.submit(run_point, *a): a[1] for a in args}
+    try:
+        for f in as_completed(futures):
+            table.add(_pool_result(f, futures[f]))
+    except KeyboardInterrupt:
+        _stop_pool(pool, futures, table)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    for f, p in futures.items():  # points whose worker was ended: their futures failed on shutdown
+        if p.index not in table.by_point and f.done():
+            table.add(_pool_result(f, p))
+
+
+def _pool_result(f, point: SweepPoint) -> dict[str, Any]:
+    if f.cancelled():
+        return _row(point, "not run")
+    try:
+        return f.result()
+    except Exception as exc:  # noqa: BLE001 - a worker that died (or was ended after the grace time)
+        row = _row(point, "interrupted")
+        row.update(exit_code=130, status="fault", error=f"worker stopped: {type(exc).__name__}: {exc}")
+        return row
+
+
+def _stop_pool(pool: ProcessPoolExecutor, futures: dict, table: _Table) -> None:
+    """Ctrl-C: cancel what has not started, SIGINT the workers, wait for them, end the ones that hang."""
+    deadline = time.perf_counter() + STOP_GRACE_S
+    for f in futures:
+        f.cancel()
+    procs = list(getattr(pool, "_processes", {}).values())  # the executor's worker processes
+    for p in procs:
+        with contextlib.suppress(OSError):
+            os.kill(p.pid, signal.SIGINT)
+    pending = [f for f in futures if futures[f].index not in table.by_point]
+    try:
+        for f in as_completed(pending, timeout=max(0.0, deadline - time.perf_counter())):
+            table.add(_pool_result(f, futures[f]))
+    except (TimeoutError, KeyboardInterrupt):  # past the grace time, or Ctrl-C again: end them now
+        for p in procs:
+            with contextlib.suppress(OSError):
+                p.terminate()
+        for f in pending:
+            if futures[f].index not in table.by_point and (f.done() or f.cancelled()):
+                table.add(_pool_result(f, futures[f]))
+
+
+def _run_dask(address: str, args: list[tuple], table: _Table, token: str) -> None:
     try:
         from distributed import Client
         from distributed import as_completed as dask_completed
+        from distributed import wait as dask_wait
     except ImportError:
         raise ParameterError(f"--scheduler {address!r} needs Dask: pip install 'dask[distributed]' "
                              "(the project's dask extra)") from None
@@ -161,21 +284,42 @@ def _run_dask(address: str, args: list[tuple], t0: float) -> list[dict[str, Any]
     except (OSError, TimeoutError) as exc:
         raise ParameterError(f"--scheduler {address!r}: cannot connect to the Dask scheduler ({exc})") from None
     try:
-        futures = [client.submit(run_point, *a, pure=False) for a in args]
-        rows = []
-        for i, f in enumerate(dask_completed(futures)):
-            rows.append(f.result())
-            _progress(i + 1, len(args), t0)
-        return rows
+        futures = {client.submit(run_point, *a, pure=False): a[1] for a in args}
+        try:
+            for f in dask_completed(list(futures)):
+                table.add(_dask_result(f, futures[f]))
+        except KeyboardInterrupt:
+            deadline = time.perf_counter() + STOP_GRACE_S
+            # every worker: later points of this sweep are "not run", running ones are interrupted
+            client.run(interrupt.stop_sweep, token, on_error="ignore")
+            pending = [f for f in futures if futures[f].index not in table.by_point]
+            with contextlib.suppress(TimeoutError, KeyboardInterrupt):
+                dask_wait(pending, timeout=max(0.1, deadline - time.perf_counter()))
+            for f in pending:
+                if f.done():
+                    table.add(_dask_result(f, futures[f]))
+            client.cancel([f for f in pending if not f.done()])
     finally:
         client.close()
 
 
+def _dask_result(f, point: SweepPoint) -> dict[str, Any]:
+    try:
+        return f.result()
+    except Exception as exc:  # noqa: BLE001 - a worker lost, a task cancelled
+        row = _row(point, "interrupted")
+        row.update(exit_code=130, status="fault", error=f"Dask task failed: {type(exc).__name__}: {exc}")
+        return row
+
+
 def write_sweep_csv(path: Path, rows: list[dict[str, Any]], grid_keys: list[str]) -> None:
-    """One row per point: ``point, dir, <grid keys>, exit_code, status, error``, then the metrics."""
-    first = ["point", "dir", *grid_keys, "exit_code", "status", "error"]
+    """One row per point: ``point, dir, <grid keys>, state, exit_code, status, error``, then the metrics.
+
+    Written atomically (a temporary file renamed onto ``path``): a reader never sees a half table.
+    """
+    first = ["point", "dir", *grid_keys, "state", "exit_code", "status", "error"]
     rest = sorted({k for r in rows for k in r} - set(first))
-    with path.open("w", newline="") as fh:
+    with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=first + rest, extrasaction="ignore")
         writer.writeheader()
         for r in rows:
