@@ -27,6 +27,7 @@ from vsbase.errors import ParameterError, VServoError
 from vsbase.measurement import Measurement
 from vsbase.params import check_choice, check_int, check_nonnegative, check_positive, check_range
 from vsbase.planar import PlanarCamera
+from vservo import interrupt
 from vservo.experiment import Experiment
 from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
 from vservo.runlog import RunLog
@@ -101,6 +102,7 @@ class ReplayExperiment(Experiment):
             size, truth = src.frame_size, src.truth
         finally:
             src.close()
+        interrupt.begin_writing()  # Ctrl-C from here on waits until the files are written (vservo.interrupt)
         out = prepare_out_dir(out)
         write_features_csv(out / "features.csv", table)
         summary = {"experiment": "replay", "source": str(cfg.source), **table.summary,

@@ -204,7 +204,9 @@ def _cmd_replay(args) -> int:
     cfg = exp.resolve_config(args.config, sets)
     out, created = _results_dir(args.out, "replay")
     try:
-        summary = exp.replay(cfg, out)
+        with interrupt.sigint_guard(), interrupt.guarded():
+            summary = exp.replay(cfg, out)
+            late_stop = interrupt.requested()
     except BaseException:
         if created:
             remove_if_empty(out)
@@ -212,6 +214,9 @@ def _cmd_replay(args) -> int:
     print(f"results in {out}")
     for key in summary.get("headline", []):
         print(f"  {key:<28} {format_value(summary[key])}")
+    if late_stop:
+        print("vservo: interrupted while writing the results (they are complete)", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return EXIT_OK
 
 

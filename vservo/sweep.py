@@ -173,13 +173,18 @@ def sweep(name: str, grid_items: Sequence[str], out_root: str | Path, *, sets: S
     token = uuid.uuid4().hex
     args = [(name, p, tuple(sets), config_file, uncertified, plots, token) for p in points]
     table = _Table(out / "sweep.csv", points, [k for k, _ in grid])
-    if scheduler:
-        _run_dask(scheduler, args, table, token)
-    elif (workers or os.cpu_count() or 1) == 1:
-        _run_serial(args, table)
-    else:
-        _run_pool(workers or os.cpu_count() or 1, args, table)
-    table.finish()
+    table.write("pending")
+    try:
+        if scheduler:
+            _run_dask(scheduler, args, table, token)
+        elif (workers or os.cpu_count() or 1) == 1:
+            _run_serial(args, table)
+        else:
+            _run_pool(workers or os.cpu_count() or 1, args, table)
+    except KeyboardInterrupt:  # before the points were handed out, or while the runners were stopping
+        pass
+    finally:
+        table.finish()
     return table.rows()
 
 
@@ -225,8 +230,10 @@ def _run_serial(args: list[tuple], table: _Table) -> None:
 
 def _run_pool(n_workers: int, args: list[tuple], table: _Table) -> None:
     pool = ProcessPoolExecutor(max_workers=n_workers, initializer=_worker_init)
-    futures = {pool.submit(run_point, *a): a[1] for a in args}
+    futures: dict = {}
     try:
+        for a in args:
+            futures[pool.submit(run_point, *a)] = a[1]
         for f in as_completed(futures):
             table.add(_pool_result(f, futures[f]))
     except KeyboardInterrupt:

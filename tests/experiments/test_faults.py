@@ -220,3 +220,88 @@ def test_salt_and_pepper_with_the_median_prefilter_keeps_tracking(tmp_path):
     assert o.exit_code == 0 and o.summary["invalid_frames"] == 0
     assert o.summary["max_error_before_switch_px"] < 0.5
 
+
+
+# ----------------------------------------------------------------------------- the fault table
+
+
+def _travel_mm(log, events):
+    """Largest distance [mm] of the end-effector from its start: every logged tick, and the position the
+    safety region reported when it stopped the run (the tick that tripped it is not logged)."""
+    x, y = log["x_m"], log["y_m"]
+    d = float(np.max(np.hypot(x - x[0], y - y[0]))) * 1e3
+    for e in events:
+        if e["kind"] == "left_safe_region":
+            d = max(d, float(e["detail"].split(" mm from")[0].rsplit(" ", 1)[-1]))
+    return d
+
+
+FAULT_TABLE = [
+    ("salt-and-pepper 5 %", ["faults.salt_pepper=0.05"]),
+    ("salt-and-pepper 5 %, decay", ["faults.salt_pepper=0.05", "controller.invalid_policy=decay"]),
+    ("salt-and-pepper 5 %, stop", ["faults.salt_pepper=0.05", "controller.invalid_policy=stop"]),
+    ("90 % dropped frames", ["faults.drop_prob=0.9"]),
+    ("occlusion window, shorter than the timeout", ["faults.occlusion_start_s=0.3",
+                                                   "faults.occlusion_duration_s=0.3"]),
+    ("occlusion window, longer than the timeout", ["faults.occlusion_start_s=0.3",
+                                                  "faults.occlusion_duration_s=2"]),
+    ("random flicker (half the frames)", ["faults.drop_prob=0.5", "seed=7"]),
+]
+
+
+@pytest.mark.parametrize("case, sets", FAULT_TABLE, ids=[c for c, _ in FAULT_TABLE])
+def test_fault_table_never_drives_the_robot_away_nor_ends_in_a_model_error(tmp_path, case, sets):
+    # the end-effector stays within 20 mm of its start and the run completes, or stops with exit 4
+    # naming tracking loss or the safety region (default safety.radius_m = 18 mm), never a model error
+    from vservo import experiment
+    exp = experiment.get("square")
+    cfg = exp.resolve_config(None, ["duration_s=1.5", *sets])
+    o = execute(exp, cfg, tmp_path / "r", progress=False, plots=False, echo=lambda s: None)
+    s, log, events = _read(tmp_path / "r")
+    assert o.exit_code in (0, 4), (case, s["error"])
+    if o.exit_code == 4:
+        assert s["error"].split(":")[0] in ("TrackingLost", "LeftSafeRegion"), (case, s["error"])
+        if s["error"].startswith("LeftSafeRegion"):
+            assert "left_safe_region" in _kinds(events)
+    else:
+        assert s["status"] == "ok" and s["simulated_s"] == pytest.approx(1.5)
+    assert not any(k in (s["error"] or "") for k in ("UnreachablePoint", "SingularConfiguration"))
+    assert _travel_mm(log, events) <= 20.0, case
+
+
+class _Runaway(_Proxy):
+    """The law, plus a constant torque that drives the end-effector away (a controller gone wrong)."""
+
+    def step(self, t_s, q, qd):
+        return np.asarray(self._inner.step(t_s, q, qd)) + np.array([0.4, -0.4, 0.4])
+
+
+class _RunawayExperiment(SquareExperiment):
+    name = "square-runaway"
+
+    def build(self, cfg):
+        setup = super().build(cfg)
+        setup.controller = _Runaway(setup.controller)
+        return setup
+
+
+def test_safety_region_stops_a_runaway_before_the_model_fails(tmp_path):
+    exp = _RunawayExperiment()
+    cfg = exp.resolve_config(None, ["duration_s=1", "camera.render=false"])
+    o = execute(exp, cfg, tmp_path / "fenced", progress=False, plots=False, echo=lambda s: None)
+    s, log, events = _read(tmp_path / "fenced")
+    assert o.exit_code == 4 and s["error"].startswith("LeftSafeRegion"), s["error"]
+    assert _kinds(events)[-2:] == ["left_safe_region", "error"]
+    assert float(events[-2]["t_s"]) == pytest.approx(s["simulated_s"])
+    x, y = log["x_m"], log["y_m"]
+    d = np.hypot(x - x[0], y - y[0])
+    assert d.max() <= 0.018 and d[-1] > 0.015  # every logged tick inside; it was on its way out
+    assert 18.0 < _travel_mm(log, events) < 20.0  # tripped within one control tick past the rim
+    assert s["safety_region"] == {"shape": "disc", "center_m": pytest.approx([x[0], y[0]], abs=1e-6),
+                                  "radius_m": 0.018}
+    # without the fence the same run goes well past 20 mm, or ends in an error of the model or the plant
+    cfg = exp.resolve_config(None, ["duration_s=1", "camera.render=false", "safety.enabled=false"])
+    o = execute(exp, cfg, tmp_path / "open", progress=False, plots=False, echo=lambda s: None)
+    s, log, events = _read(tmp_path / "open")
+    assert "left_safe_region" not in _kinds(events)
+    assert o.exit_code == 4 or _travel_mm(log, events) > 20.0
