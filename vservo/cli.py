@@ -152,7 +152,7 @@ def _cmd_run(args) -> int:
             outcome = execute(exp, cfg, out, video=args.video, uncertified=args.uncertified,
                               progress=False if args.quiet else None, plots=not args.no_plots)
             late_stop = interrupt.requested()
-    except (ParameterError, KeyboardInterrupt):
+    except BaseException:  # refused before writing anything: no empty directory left behind
         if created:
             remove_if_empty(out)
         raise

@@ -288,7 +288,7 @@ def _run_dask(address: str, args: list[tuple], table: _Table, token: str) -> Non
                              "(the project's dask extra)") from None
     try:
         client = Client(address, timeout="10s")
-    except (OSError, TimeoutError) as exc:
+    except (OSError, TimeoutError, ValueError) as exc:
         raise ParameterError(f"--scheduler {address!r}: cannot connect to the Dask scheduler ({exc})") from None
     try:
         futures = {client.submit(run_point, *a, pure=False): a[1] for a in args}
