@@ -25,7 +25,11 @@ What a run does when something goes wrong, and what it records (``events`` in
   anyway).  A controller whose image handedness differs from the camera's is
   refused the same way, even with ``--uncertified`` (it always diverges).
 * **Interrupted** (Ctrl-C): the log up to that tick, an ``interrupted`` event,
-  exit 130.
+  status ``fault`` (``RunInterrupted``), no figures, exit 130.  While the
+  results are being written the interruption waits until they are complete
+  (then exit 130).  A sweep stops its running points the same way, starts no
+  new one, and marks each row of ``sweep.csv`` ``finished``, ``interrupted``
+  or ``not run`` (:mod:`vservo.sweep`).
 * **Marker lost** (occlusion, out of view, dropped frame, a blob too small /
   too large / on the border, noise): the tracker reports the frame invalid,
   never a guessed position; the controller follows

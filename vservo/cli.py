@@ -2,9 +2,12 @@
 
 Exit codes: 0 success; 2 invalid input (the message names the key or file,
 the value and what is allowed; also a file that cannot be read or written);
-3 refused by the stability certificate; 4 run-time fault (diverged, tracking
-lost past the policy's limit, a singularity reached).  The fault policies are
-listed in :mod:`experiments.config`.
+3 refused by the stability certificate (a sweep: points refused, none
+failed); 4 run-time fault (diverged, tracking lost past the policy's limit,
+the safety region left, a singularity reached; a sweep: a point failed); 130
+interrupted.  Output paths (``--out``, ``--json``) and every input are checked
+before any simulation starts.  The fault policies are listed in
+:mod:`experiments.config`.
 """
 
 from __future__ import annotations
@@ -41,8 +44,8 @@ examples:
   vservo run circle --set trajectory.period_s=8 --video
   vservo replay runs/square-*/camera.avi --out runs/replay
   vservo sweep square --grid controller.k3=0,5.73e-8 --grid camera.fps=250,500
-exit codes: 0 ok, 2 invalid input, 3 refused by the stability certificate, 4 run-time fault,
-  130 interrupted (Ctrl-C; the log up to then is kept)
+exit codes: 0 ok, 2 invalid input, 3 refused by the stability certificate, 4 run-time fault
+  (tracking lost, safety region left, diverged), 130 interrupted (Ctrl-C; the log up to then is kept)
 """
 
 

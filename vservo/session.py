@@ -8,6 +8,12 @@ are written (the fault policies: :mod:`experiments.config`).  ``status`` is
 ``ok``, ``fault`` (a run-time fault: exit 4), ``refused`` (the certificate:
 exit 3) or ``invalid`` (refused by the runner before the first tick: exit 2);
 ``events`` lists every event and ``event_counts`` counts them by kind.
+
+A default run directory is new and unique (:func:`default_out_dir`: one
+``mkdir`` that fails if it exists); ``summary.json``, ``log.csv``,
+``events.csv`` and ``config.toml`` are written atomically (a temporary file
+renamed onto the name), so an interruption or a crash never leaves half a
+file, and ``summary.json`` is written last.
 """
 
 from __future__ import annotations

@@ -2,10 +2,19 @@
 
 ``vservo sweep NAME --grid key=v1,v2 --grid key2=a,b`` runs the Cartesian
 product of the grids, one run directory per point under ``--out``, and writes
-``sweep.csv`` (one row per point: the grid values, the status and the scalar
-metrics of its ``summary.json``).  A point that fails is recorded with its
+``sweep.csv`` (one row per point: the grid values, its ``state``, the exit
+code, the status and the scalar metrics of its ``summary.json``), rewritten
+atomically as each point finishes.  A point that fails is recorded with its
 error and the sweep goes on.  Each point is an ordinary ``vservo run``: the
 same configuration gives the same log as a run made alone.
+
+Ctrl-C cancels the points not yet started, interrupts the running ones (each
+keeps its log up to the stop, as an interrupted ``vservo run``) and, after at
+most :data:`STOP_GRACE_S`, ends the workers still busy; every row's ``state``
+is then ``finished``, ``interrupted`` or ``not run``.  On a process pool the
+workers get SIGINT; on Dask every worker runs :func:`vservo.interrupt.stop_sweep`
+(``Client.run``).  ``vservo sweep`` exits 130 after an interruption, else 4 if
+any point failed, else 3 if any was refused by the certificate, else 0.
 """
 
 from __future__ import annotations

@@ -130,8 +130,9 @@ def test_latency_jitter_delays_frames_within_its_bound(tmp_path, capsys):
 
 def test_saturation_is_counted(tmp_path, capsys):
     out = tmp_path / "sat"
+    # (the safety region off: with this gain the end-effector leaves the default 18 mm disc within 0.2 s)
     code = cli.main(["run", "square", "--out", str(out), *FAST, "--uncertified", "--set", "duration_s=0.2",
-                     "--set", "controller.k1=1e-3"])
+                     "--set", "controller.k1=1e-3", "--set", "safety.enabled=false"])
     assert code == 0, capsys.readouterr().err
     s, log, events = _read(out)
     assert s["saturated_fraction"] > 0.1

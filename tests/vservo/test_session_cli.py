@@ -217,3 +217,48 @@ def test_out_holding_an_earlier_run_needs_force(tmp_path, capsys):
     assert "--force" in capsys.readouterr().err
     assert cli.main(["run", "stub-point-mass", "--out", str(out), "--force"]) == 0
     assert not (out / "stale.png").exists() and (out / "summary.json").exists()
+
+
+def test_sweep_exit_codes_count_refused_and_failed_points(tmp_path, capsys):
+    # refused points and none failed: exit 3; any failed: exit 4; the counts are printed, every row finished
+    out = tmp_path / "refused"
+    assert cli.main(["sweep", "stub-point-mass", "--grid", "certified=true,false", "--workers", "1",
+                     "--out", str(out)]) == 3
+    assert "2 points: 0 failed, 1 refused by the certificate" in capsys.readouterr().out
+    with (out / "sweep.csv").open(newline="") as fh:
+        table = list(csv.DictReader(fh))
+    assert [(r["state"], r["exit_code"], r["status"]) for r in table] == [("finished", "0", "ok"),
+                                                                         ("finished", "3", "refused")]
+    out = tmp_path / "mixed"
+    assert cli.main(["sweep", "stub-point-mass", "--grid", "certified=true,false", "--grid", "fail_at_s=-1,0.03",
+                     "--workers", "1", "--out", str(out)]) == 4
+    text = capsys.readouterr().out
+    assert "4 points: 1 failed, 2 refused by the certificate" in text and "TrackingLost" in text
+    assert cli.main(["sweep", "stub-point-mass", "--grid", "controller.kp=2e-3,3e-3", "--workers", "1",
+                     "--out", str(tmp_path / "ok")]) == 0
+
+
+def test_sweep_interrupted_in_process_marks_every_point(tmp_path):
+    # Ctrl-C in the calling thread during the second point of a serial sweep: that point is interrupted
+    # (its log kept), the first is finished and the rest are "not run"; the table has every point
+    from vservo.sweep import sweep
+
+    class Interrupting(StubExperiment):
+        name = "stub-interrupting"
+
+        def build(self, cfg):
+            setup = super().build(cfg)
+            if cfg.seed == 2:
+                setup.controller = ScriptedController(lambda t: [0.1, 0.0], fail_at_s=0.03,
+                                                      error=KeyboardInterrupt())
+            return setup
+
+    experiment.register(Interrupting())
+    rows = sweep("stub-interrupting", ["seed=1,2,3,4"], tmp_path / "sw", workers=1)
+    assert [r["state"] for r in rows] == ["finished", "interrupted", "not run", "not run"]
+    assert rows[1]["exit_code"] == 130 and rows[1]["error"].startswith("RunInterrupted")
+    with (tmp_path / "sw" / "sweep.csv").open(newline="") as fh:
+        table = list(csv.DictReader(fh))
+    assert [r["state"] for r in table] == ["finished", "interrupted", "not run", "not run"]
+    assert (tmp_path / "sw" / table[1]["dir"] / "log.csv").exists()
+    assert not (tmp_path / "sw" / table[2]["dir"]).exists()
