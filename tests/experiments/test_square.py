@@ -74,7 +74,8 @@ def test_integral_lowers_steady_state_error_under_disturbance(run_exp):
 
 def test_fivebar_gravity_compensation_removes_gravity_offset(run_exp):
     with_g = run_exp("square-fivebar", ["duration_s=2.6", "camera.render=false"], sub="g").summary
-    without = run_exp("square-fivebar", ["duration_s=2.6", "camera.render=false",
+    # (the sag is about 19 mm: past the default 18 mm safety region, so this run gets a 30 mm one)
+    without = run_exp("square-fivebar", ["duration_s=2.6", "camera.render=false", "safety.radius_m=0.03",
                                          "controller.gravity_compensation=false", "controller.integral=false"],
                       sub="n").summary
     assert with_g["robot"] == "five_bar" and with_g["certified"]

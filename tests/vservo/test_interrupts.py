@@ -8,6 +8,7 @@ import csv
 import json
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -80,7 +81,7 @@ def test_default_run_dirs_are_created_unique_across_threads(tmp_path):
     for t in threads:
         t.join()
     assert len(made) == 200 and len(set(made)) == 200 and all(d.is_dir() for d in made)
-    assert all(d.name.startswith("square-") and len(d.name.split("-")[2]) == 6 for d in made)  # µs in the name
+    assert all(re.fullmatch(r"square-\d{8}-\d{6}-\d{6}(-\d+)?", d.name) for d in made)  # µs, then a counter
 
 
 @pytest.mark.parametrize("n", [2, 4])
