@@ -35,6 +35,7 @@ from vservo.encoders import EncoderReader
 from vservo.interfaces import Controller, Measurement, Plant, Sensor
 from vservo.progress import Progress
 from vservo.runlog import RunLog
+from vservo.safety import SafetyRegion
 from vservo.timing import Schedule
 
 
@@ -61,6 +62,9 @@ class LoopOptions:
         arrive in capture order (a late frame holds back the next).
     progress : bool or None
         Progress bar on stderr; None: only when stderr is a terminal.
+    safety : SafetyRegion or None
+        Workspace fence checked at every control tick before the controller
+        (:mod:`vservo.safety`); None: none.
     """
 
     duration_s: float = 1.0
@@ -71,6 +75,7 @@ class LoopOptions:
     gap_check_period_s: float = 0.01
     latency_jitter_s: float = 0.0
     progress: bool | None = None
+    safety: SafetyRegion | None = None
 
     def __post_init__(self) -> None:
         check_positive("duration_s", self.duration_s)
@@ -509,6 +514,8 @@ class _Control:
         self.tau = np.zeros(n)
         self.was_saturated = False
         self.q = self.qd = self.q_m = self.qd_m = None
+        self.x = self.y = math.nan
+        self.safety = options.safety
 
     def update(self, t: float, k: int) -> None:
         """The whole control tick ``k`` at ``t`` [s]."""
@@ -527,6 +534,9 @@ class _Control:
                 raise SimulationDiverged(f"loop-closure gap {gap * 1e3:.3g} mm at t = {t:.4f} s exceeds "
                                          f"max_loop_gap_m = {self.options.max_loop_gap_m * 1e3:.3g} mm")
         self.q, self.qd = q, qd
+        self.x, self.y = x, y = self.xy()
+        if self.safety is not None:  # the fence, before the controller can use a state it cannot handle
+            self.safety.check(t, x, y, self.result.events)
         self.q_m, self.qd_m = self.encoders.read(q, qd)
 
     def act(self, t: float) -> None:
@@ -538,9 +548,8 @@ class _Control:
             result.events.append({"t_s": t, "kind": "saturation_start" if saturated
                                   else "saturation_end", "detail": ""})
             self.was_saturated = saturated
-        x, y = self.xy()
         held = self.cam.held if self.cam is not None else ()
-        result.log.append([t, *self.q, *self.qd, *tau, float(saturated), x, y, *held,
+        result.log.append([t, *self.q, *self.qd, *tau, float(saturated), self.x, self.y, *held,
                            *self.controller.log_values()])
 
     def _saturate(self, tau_cmd, t: float) -> tuple[list, bool]:
