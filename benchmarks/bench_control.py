@@ -111,7 +111,7 @@ def run(repeats: int = 5, n: int = 5000) -> dict:
     try:
         from robots.three_rrr import three_rrr
         r3 = three_rrr()
-        q3 = np.asarray(r3.ik(r3.workspace_center())[0], dtype=float)
+        q3 = np.asarray(r3.ik(r3.workspace_center()), dtype=float)
         cases["ibvs_us_three_rrr"] = lambda: _time_ibvs(r3, q3, n)
     except ImportError:  # pragma: no cover - robots not installed
         pass

@@ -52,7 +52,7 @@ def run(repeats: int = 5) -> dict[str, float]:
 
     rng = np.random.default_rng(0)
     qs_fb = [fb.ik(fb.workspace_center() + rng.uniform(-0.04, 0.04, 2)) for _ in range(200)]
-    qs_rrr = [rrr.ik(rng.uniform(-0.04, 0.04, 2))[0] for _ in range(200)]
+    qs_rrr = [rrr.ik(rng.uniform(-0.04, 0.04, 2)) for _ in range(200)]
     qd2, qd3 = np.array([0.3, -0.2]), np.array([0.3, -0.2, 0.1])
 
     def fb_terms(n):

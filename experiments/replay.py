@@ -151,8 +151,7 @@ class ReplayExperiment(Experiment):
                     p = np.array([truth["x_true_m"][k], truth["y_true_m"][k]])
                     if np.all(np.isfinite(p)):
                         try:
-                            ik = model.ik(p)
-                            q = ik[0] if isinstance(ik, tuple) else ik
+                            q = model.ik(p)
                         except VServoError:
                             q = q_home
                 k += 1

@@ -104,7 +104,6 @@ def check_reference(model, cam_cfg: CameraConfig, img_pts: np.ndarray, world_pts
     for p in world_pts:
         try:
             q = model.ik(p)
-            q = q[0] if isinstance(q, tuple) else q
             S = model.actuation_jacobian(q)
         except (UnreachablePoint, SingularConfiguration) as exc:
             raise ParameterError(f"{key} is not allowed with {scale}: the reference asks for the point "

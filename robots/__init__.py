@@ -10,7 +10,7 @@ floats) plus a pymunk plant built from the same frozen parameter set::
     plant = fb.plant(physics_dt_s=1e-4)    # vservo.interfaces.Plant
 
     r = robots.three_rrr()
-    q, alpha = r.ik(r.workspace_center())  # active absolute, passive relative [rad]
+    q, alpha = r.ik_arms(r.workspace_center())  # active absolute, passive relative [rad]
     S = r.S(q, alpha)                      # (3, 2) = ∂q_a/∂X
 
 Common interface of both models (used by the controllers): ``name``,

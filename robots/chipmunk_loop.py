@@ -1,11 +1,12 @@
 """The plants' hot loops compiled (numba), calling pymunk's Chipmunk functions directly.
 
 A plant's held torque must be re-applied before every substep (Chipmunk clears
-``body.torque`` in each ``cpSpaceStep``), so a simulated millisecond is ten
-``cpSpaceStep`` calls and twenty or thirty ``cpBodySetTorque`` calls.  From
-Python each call costs ≈ 0.2 µs besides its work; :func:`substeps` makes them
-from compiled code instead and reads the state the runner needs next (joint
-angles and rates, the end-effector point).  :func:`segments` (the links the
+``body.torque`` in each ``cpSpaceStep``), so a simulated millisecond is several
+``cpSpaceStep`` calls and two or three ``cpBodySetTorque`` calls per substep.  From
+Python each call costs ≈ 0.2 µs besides its work; :func:`advance` makes them from
+compiled code instead (with the friction and the end-effector disturbance), keeps
+the positions synchronised with the velocities (:func:`drift`) and reads the state
+the runner needs next (joint angles and rates, the end-effector point).  :func:`segments` (the links the
 camera draws) and :func:`pivot_gap` (the loop-closure check) read body poses
 the same way.
 
@@ -16,7 +17,8 @@ process-specific constant and is cached on disk like any other kernel.
 ``cpVect`` results (two doubles returned by value) rely on the 64-bit Unix C
 ABI, which :func:`poses_work` checks once at run time.  Everything here is
 optional: when numba, the expected pymunk internals or that check fail, the
-plants use pymunk's public API (the same trajectory: ``tests/robots``).
+plants run the same algorithm on pymunk's public API (:mod:`robots.pymunk_common`;
+the two agree to round-off: ``tests/robots/test_plant_inputs.py``).
 """
 
 from __future__ import annotations
@@ -38,16 +40,19 @@ try:
 
     #: addresses of void cpSpaceStep(cpSpace*, cpFloat), void cpBodySetTorque(cpBody*, cpFloat),
     #: cpFloat cpBodyGetAngularVelocity(const cpBody*), cpVect cpBodyGetPosition(const cpBody*),
-    #: cpVect cpBodyGetRotation(const cpBody*), cpFloat cpBodyGetAngle(const cpBody*)
-    ADDRESSES = np.array([_address("cpSpaceStep"), _address("cpBodySetTorque"),
-                          _address("cpBodyGetAngularVelocity"), _address("cpBodyGetPosition"),
-                          _address("cpBodyGetRotation"), _address("cpBodyGetAngle")], dtype=np.uint64)
+    #: cpVect cpBodyGetRotation(const cpBody*), cpFloat cpBodyGetAngle(const cpBody*),
+    #: cpVect cpBodyGetVelocity(const cpBody*), void cpBodySetAngle(cpBody*, cpFloat),
+    #: void cpBodySetPosition(cpBody*, cpVect), void cpBodySetForce(cpBody*, cpVect)
+    ADDRESSES = np.array([_address(f) for f in (
+        "cpSpaceStep", "cpBodySetTorque", "cpBodyGetAngularVelocity", "cpBodyGetPosition", "cpBodyGetRotation",
+        "cpBodyGetAngle", "cpBodyGetVelocity", "cpBodySetAngle", "cpBodySetPosition", "cpBodySetForce")],
+        dtype=np.uint64)
     AVAILABLE = _ffi.sizeof("cpFloat") == 8 and _ffi.sizeof("void *") == 8
 except (ImportError, AttributeError, TypeError):  # pragma: no cover - other builds
     AVAILABLE = False
-    ADDRESSES = np.zeros(6, dtype=np.uint64)
+    ADDRESSES = np.zeros(10, dtype=np.uint64)
 
-__all__ = ["AVAILABLE", "ADDRESSES", "pivot_gap", "pointer", "poses_work", "segments", "substeps"]
+__all__ = ["AVAILABLE", "ADDRESSES", "advance", "drift", "pivot_gap", "pointer", "poses_work", "segments"]
 
 
 def pointer(cdata) -> int:
@@ -122,49 +127,117 @@ if AVAILABLE:
             gap = max(gap, math.sqrt(dx * dx + dy * dy))
         return gap
 
-    @njit(cache=True)
-    def substeps(fns, space, bodies, taus, tau_max, dt, n, ee, ee_local, state):  # pragma: no cover
-        """``n`` substeps of ``dt`` [s] with the torque ``clip(taus[i], ±tau_max)`` [N·m] set on
-        ``bodies[i]`` before each.
+    @intrinsic
+    def _call_void_ptr_f64_f64(typingctx, fn, ptr, x, y):
+        """``((void (*)(void *, cpVect)) fn)(ptr, (cpVect){x, y})``.
 
-        ``fns`` is :data:`ADDRESSES`; ``space``, ``bodies`` and ``ee`` (uint64)
-        are :func:`pointer` values.  Returns False (and does nothing) when a
-        torque is not finite; else True, with ``state`` (2m + 2) filled after the
-        last substep: the m angles [rad], the m rates [rad/s] of ``bodies`` and
-        the world point [m] of ``ee_local`` on the body ``ee``.
+        A ``cpVect`` passed by value is two doubles in two floating-point registers on
+        the 64-bit Unix ABIs (x86-64: two SSE eightbytes; AArch64: a homogeneous
+        aggregate), i.e. the same as two ``double`` arguments; :func:`poses_work` checks it.
         """
-        m = bodies.shape[0]
+        def codegen(context, builder, signature, args):
+            d = ir.DoubleType()
+            fnty = ir.FunctionType(ir.VoidType(), [ir.IntType(8).as_pointer(), d, d])
+            f = builder.inttoptr(args[0], fnty.as_pointer())
+            builder.call(f, [builder.inttoptr(args[1], ir.IntType(8).as_pointer()), args[2], args[3]])
+            return context.get_dummy_value()
+        return types.void(types.uint64, types.uint64, types.float64, types.float64), codegen
+
+    @njit(cache=True)
+    def drift(fns, bodies, d):  # pragma: no cover - compiled
+        """Move every body along its velocity for ``d`` [s]: ``θ += d ω``, ``p += d v``
+        (velocities unchanged; see :func:`advance`)."""
+        get_w, get_p, get_a, get_v, set_a, set_p = fns[2], fns[3], fns[5], fns[6], fns[7], fns[8]
+        for i in range(bodies.shape[0]):
+            b = bodies[i]
+            a = _call_f64_ptr(get_a, b)
+            w = _call_f64_ptr(get_w, b)
+            px, py = _call_vect_ptr(get_p, b)
+            vx, vy = _call_vect_ptr(get_v, b)
+            _call_void_ptr_f64(set_a, b, a + d * w)
+            _call_void_ptr_f64_f64(set_p, b, px + d * vx, py + d * vy)
+
+    @njit(cache=True)
+    def advance(fns, space, active, taus, tau_max, bodies, h, k, friction, b_visc, c_coul, w_s, memory,
+                disturbed, fx, fy, ee, ee_local, state):  # pragma: no cover - compiled
+        """``k`` Chipmunk substeps of ``h`` [s] with the torque ``clip(taus[i], ±tau_max)`` [N·m]
+        held on ``active[i]``, from and back to a synchronised state.
+
+        Chipmunk's step is semi-implicit Euler: positions move with the old
+        velocities, then the velocities are updated.  Read right after a step, its
+        positions therefore lag its velocities by half a substep.  Between calls the
+        plant keeps positions and velocities at the same instant: this first drifts
+        every body in ``bodies`` by ``−h/2`` along its velocity, runs the ``k``
+        substeps, and drifts them by ``+h/2``.  The composition is the drift-kick-drift
+        leapfrog (second order), so the substep may change from one call to the next.
+        (Chipmunk warm-starts each substep's solver from the last one's impulses
+        scaled by the ratio of the substeps: a large change of substep, 0.1 ms
+        between runs of 1/3 ms, leaves the 20 iterations less converged.)
+
+        Before every substep the torque ``τ_i − b ω̄_i − c tanh(ω̄_i/ω_s)`` is set on
+        ``active[i]`` (when ``friction``), with the rate extrapolated to the middle of
+        the substep, ``ω̄ = ω + (h/2)(ω − ω_prev)/h_prev`` (second order, as the rest
+        of the step; ``memory = [h_prev, ω_prev...]`` carries them from substep to
+        substep and from call to call, ``h_prev = 0`` after a reset: ``ω̄ = ω``),
+        and, when ``disturbed``, the force
+        ``(fx, fy)`` [N] on the body ``ee`` with the torque ``r × F`` of its point
+        ``ee_local``, ``r`` taken at the pose the substep's drift reaches
+        (``θ + h ω``, where Chipmunk evaluates the forces).
+
+        ``fns`` is :data:`ADDRESSES`; ``space``, ``active``, ``bodies`` and ``ee``
+        (uint64) are :func:`pointer` values.  Returns False (and does nothing) when a
+        torque is not finite; else True, with ``state`` (2m + 2) filled at the end:
+        the m angles [rad], the m rates [rad/s] of ``active`` and the world point
+        [m] of ``ee_local`` on ``ee``.
+        """
+        m = active.shape[0]
         held = np.empty(m)
         for i in range(m):
             t = taus[i]
             if not math.isfinite(t):
                 return False
             held[i] = -tau_max if t < -tau_max else (tau_max if t > tau_max else t)
-        step, set_torque, get_w, get_p, get_r, get_a = fns[0], fns[1], fns[2], fns[3], fns[4], fns[5]
-        for _ in range(n):
+        step, set_torque, get_w, get_p, get_r, get_a, set_f = fns[0], fns[1], fns[2], fns[3], fns[4], fns[5], fns[9]
+        lx, ly = ee_local[0], ee_local[1]
+        drift(fns, bodies, -0.5 * h)
+        for _ in range(k):
             for i in range(m):
-                _call_void_ptr_f64(set_torque, bodies[i], held[i])
-            _call_void_ptr_f64(step, space, dt)
+                t = held[i]
+                if friction:
+                    w = _call_f64_ptr(get_w, active[i])
+                    wm = w + 0.5 * h * (w - memory[1 + i]) / memory[0] if memory[0] > 0.0 else w
+                    memory[1 + i] = w
+                    t = t - b_visc * wm - c_coul * math.tanh(wm / w_s)
+                _call_void_ptr_f64(set_torque, active[i], t)
+            if friction:
+                memory[0] = h
+            if disturbed:
+                a = _call_f64_ptr(get_a, ee) + h * _call_f64_ptr(get_w, ee)
+                c, s = math.cos(a), math.sin(a)
+                rx, ry = c * lx - s * ly, s * lx + c * ly
+                _call_void_ptr_f64_f64(set_f, ee, fx, fy)
+                _call_void_ptr_f64(set_torque, ee, rx * fy - ry * fx)
+            _call_void_ptr_f64(step, space, h)
+        drift(fns, bodies, 0.5 * h)
         for i in range(m):
-            state[i] = _call_f64_ptr(get_a, bodies[i])
-            state[m + i] = _call_f64_ptr(get_w, bodies[i])
+            state[i] = _call_f64_ptr(get_a, active[i])
+            state[m + i] = _call_f64_ptr(get_w, active[i])
         px, py = _call_vect_ptr(get_p, ee)
         c, s = _call_vect_ptr(get_r, ee)
-        lx, ly = ee_local[0], ee_local[1]
         state[2 * m] = px + c * lx - s * ly
         state[2 * m + 1] = py + s * lx + c * ly
         return True
 
 
 else:  # pragma: no cover
-    substeps = segments = pivot_gap = None
+    advance = drift = segments = pivot_gap = None
 
 _POSES_OK: bool | None = None
 
 
 def poses_work() -> bool:
-    """Whether :func:`segments` reads body poses right on this machine (checked once, against
-    pymunk's own accessors, on a body with a known pose)."""
+    """Whether the compiled kernels read and write body poses right on this machine (checked once,
+    against pymunk's own accessors, on a body with a known pose and velocity)."""
     global _POSES_OK
     if _POSES_OK is None:
         _POSES_OK = False
@@ -172,10 +245,15 @@ def poses_work() -> bool:
             import pymunk
             body = pymunk.Body(1.0, 1.0)
             body.position, body.angle = (0.25, -1.5), 0.7
+            body.velocity, body.angular_velocity = (3.0, -5.0), 2.0
             out = np.zeros((1, 2, 2))
-            segments(ADDRESSES, np.array([pointer(body._body)], dtype=np.uint64), np.array([-0.5]),
-                     np.array([2.0]), out)
+            ptr = np.array([pointer(body._body)], dtype=np.uint64)
+            segments(ADDRESSES, ptr, np.array([-0.5]), np.array([2.0]), out)
             c, s = body.rotation_vector
             want = [[0.25 - 0.5 * c, -1.5 - 0.5 * s], [0.25 + 2.0 * c, -1.5 + 2.0 * s]]
-            _POSES_OK = bool(np.allclose(out[0], want, rtol=0, atol=1e-15))
+            reads = bool(np.allclose(out[0], want, rtol=0, atol=1e-15))
+            drift(ADDRESSES, ptr, 0.5)   # θ = 0.7 + 0.5·2, p = (0.25 + 0.5·3, −1.5 − 0.5·5)
+            p = body.position
+            writes = abs(body.angle - 1.7) < 1e-15 and abs(p.x - 1.75) < 1e-15 and abs(p.y + 4.0) < 1e-15
+            _POSES_OK = reads and writes
     return _POSES_OK

@@ -1,12 +1,31 @@
 """What both pymunk plants share: the space settings, link bodies, the substep loop.
 
-Settings measured in DESIGN.md §3 with pymunk 7.4: ``error_bias = 0`` on every
-pivot (no Baumgarte drift correction, which otherwise bends the trajectory),
-20 solver iterations (``error_bias = 0`` needs ≥ 15) and ``physics_dt_s = 1e-4``
-(10 substeps per 1 ms control period).  ``body.torque`` and ``body.force`` are
-cleared by every ``space.step``, so the held torque is re-applied before each
-substep.  Bodies carry the dynamics (mass, moment about the CG, body origin at
-the CG); there are no shapes, so nothing collides and nothing overwrites mass.
+Two time steps are kept apart.  ``physics_dt_s`` (1e-4 s) is the runner's event
+tick: the runner calls ``step(tau, n)`` with ``n`` ticks to its next event
+(control ticks, blur samples, captures, arrivals), so camera rates, exposures and
+latencies keep a 0.1 ms resolution.  ``max_substep_s`` is the longest Chipmunk
+substep: the plant covers the ``n`` ticks in ``ceil(n·physics_dt_s/max_substep_s)``
+equal substeps.
+
+Chipmunk integrates semi-implicit Euler (positions move with the old velocities,
+then the velocities are updated), so right after a substep of ``h`` its positions
+lag its velocities by ``h/2``.  The plant removes that lag: between calls the
+bodies' positions and velocities are at the same instant (every body is drifted
+by ``−h/2`` along its velocity before the substeps and by ``+h/2`` after them:
+the drift-kick-drift leapfrog, second order, valid for a substep that changes
+from call to call).  Everything the plant reports (joint angles and rates, the
+end-effector point, the link segments, the loop gap, the energy) is read from
+that synchronised state.
+
+Settings measured with pymunk 7.4: ``error_bias = 0`` on every pivot.  In
+Chipmunk the fraction of a pivot's positional error left after one substep is
+``error_bias^h``: the bias velocity is ``−(1 − error_bias^h)·gap/h``, so 0 corrects
+the whole gap in every substep (pymunk's default, ``0.1^60`` per second, leaves
+more drift).  20 solver iterations (``error_bias = 0`` needs ≥ 15).  ``body.torque``
+and ``body.force`` are cleared by every ``space.step``, so the held torque is
+re-applied before each substep.  Bodies carry the dynamics (mass, moment about the
+CG, body origin at the CG); there are no shapes, so nothing collides and nothing
+overwrites mass.
 """
 
 from __future__ import annotations
@@ -17,22 +36,13 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
-try:  # pymunk's cffi entry points: the public accessors cost ~1 µs each, these ~0.1-0.2 µs
-    from pymunk._chipmunk_cffi import lib as _lib
-    _FAST = all(hasattr(_lib, f) for f in ("cpSpaceStep", "cpBodySetTorque", "cpBodyGetAngle",
-                                           "cpBodyGetAngularVelocity", "cpBodyGetPosition",
-                                           "cpBodyGetRotation"))
-except ImportError:  # pragma: no cover - other pymunk builds
-    _lib, _FAST = None, False
-if _FAST:   # the C getters behind Body.angle, .angular_velocity, .position, .rotation_vector
-    _angle, _omega = _lib.cpBodyGetAngle, _lib.cpBodyGetAngularVelocity
-    _pos, _rot = _lib.cpBodyGetPosition, _lib.cpBodyGetRotation
-
 from robots import chipmunk_loop
 from vsbase.errors import ParameterError, SimulationDiverged
 from vsbase.params import check_finite, check_int, check_nonnegative, check_positive
 
 _F64 = np.dtype(np.float64)
+#: use the compiled loops of :mod:`robots.chipmunk_loop` when they work (False: the public API only)
+_FAST = True
 
 __all__ = ["PlantOptions", "PymunkPlant", "link_body", "place_link"]
 
@@ -44,11 +54,18 @@ class PlantOptions:
     Attributes
     ----------
     physics_dt_s : float
-        Substep [s] (1e-4: 10 substeps per simulated ms).
+        The runner's event tick [s] (1e-4): ``step(tau, n)`` advances ``n`` of them.
+    max_substep_s : float
+        Longest Chipmunk substep [s] (1/3 ms: three substeps per 1 ms control
+        period, the fewest that keep the five-bar's free swing within 5e-5 rad over
+        2 s: :mod:`robots.plant_accuracy`); ``n`` ticks are integrated in
+        ``ceil(n·physics_dt_s / max_substep_s)`` equal substeps.
     iterations : int
         pymunk solver iterations per substep (20).
     error_bias : float
-        pymunk's positional error correction per pivot (0: none; see module doc).
+        Fraction of a pivot's positional error left after one second of
+        correction, in [0, 1]: Chipmunk removes ``1 − error_bias^h`` of the gap per
+        substep ``h``, so 0 (the setting) corrects it fully in every substep.
     disturbance_N : (float, float)
         Constant force at the end-effector, world frame [N]; also
         :meth:`PymunkPlant.set_disturbance`.
@@ -57,6 +74,7 @@ class PlantOptions:
     """
 
     physics_dt_s: float = 1e-4
+    max_substep_s: float = 1e-3 / 3
     iterations: int = 20
     error_bias: float = 0.0
     disturbance_N: tuple[float, float] = (0.0, 0.0)
@@ -64,6 +82,7 @@ class PlantOptions:
 
     def __post_init__(self) -> None:
         check_positive("physics_dt_s", self.physics_dt_s)
+        check_positive("max_substep_s", self.max_substep_s)
         check_int("iterations", self.iterations, lo=1)
         check_nonnegative("error_bias", self.error_bias)
         if self.error_bias > 1.0:
@@ -87,8 +106,7 @@ def place_link(body: pymunk.Body, px: float, py: float, vx: float, vy: float, th
     """Put a link whose proximal joint is at ``(px, py)`` moving at ``(vx, vy)``.
 
     The CG is ``r_cg`` along the link axis at angle ``theta``; the angle is set
-    before the position (DESIGN.md §3) and the CG velocity is
-    ``v_joint + ω × r_cg e(θ)``.
+    before the position and the CG velocity is ``v_joint + ω × r_cg e(θ)``.
     """
     c, s = math.cos(theta), math.sin(theta)
     body.angle = theta
@@ -104,34 +122,55 @@ def world_point(body: pymunk.Body, lx: float, ly: float) -> tuple[float, float]:
     return p.x + c * lx - s * ly, p.y + s * lx + c * ly
 
 
-def _pose(body):
-    """``(x, y, cos θ, sin θ)`` of a body: the cffi getters when available, else the public API."""
-    if _FAST:
-        cb = body._body
-        p, r = _pos(cb), _rot(cb)
-        return p.x, p.y, r.x, r.y
-    p, (c, s) = body.position, body.rotation_vector
-    return p.x, p.y, c, s
-
-
 def segment_points(bodies) -> np.ndarray:
     """World end points (n, 2, 2) [m] of segments on the bodies' local x axes.
 
     ``bodies``: ``(body, l0, l1)`` per segment, from the body-local point
-    ``(l0, 0)`` to ``(l1, 0)`` (one pose read per body).
+    ``(l0, 0)`` to ``(l1, 0)``.
     """
     flat = []
-    if _FAST:
-        for body, l0, l1 in bodies:
-            cb = body._body
-            p, r = _pos(cb), _rot(cb)
-            px, py, c, s = p.x, p.y, r.x, r.y
-            flat += (px + c * l0, py + s * l0, px + c * l1, py + s * l1)
-    else:
-        for body, l0, l1 in bodies:
-            px, py, c, s = _pose(body)
-            flat += (px + c * l0, py + s * l0, px + c * l1, py + s * l1)
+    for body, l0, l1 in bodies:
+        p, (c, s) = body.position, body.rotation_vector
+        flat += (p.x + c * l0, p.y + s * l0, p.x + c * l1, p.y + s * l1)
     return np.array(flat).reshape(-1, 2, 2)
+
+
+def drift_api(bodies, d: float) -> None:
+    """:func:`robots.chipmunk_loop.drift` on pymunk's public API: ``θ += d ω``, ``p += d v`` [s]."""
+    for b in bodies:
+        a, w, p, v = b.angle, b.angular_velocity, b.position, b.velocity
+        b.angle = a + d * w
+        b.position = (p.x + d * v.x, p.y + d * v.y)
+
+
+def advance_api(space: pymunk.Space, active, held, bodies, h: float, k: int, friction: bool, b_visc: float,
+                c_coul: float, w_s: float, memory, disturbed: bool, fx: float, fy: float, ee, lx: float,
+                ly: float) -> None:
+    """:func:`robots.chipmunk_loop.advance` on pymunk's public API (the same operations in the same order).
+
+    ``held``: the clipped torques [N·m] (finite, checked by the caller); ``memory``:
+    ``[h_prev, ω_prev...]`` of the friction's mid-substep rate (updated in place).
+    """
+    drift_api(bodies, -0.5 * h)
+    pairs = list(enumerate(zip(active, held)))
+    for _ in range(k):
+        for i, (body, t) in pairs:
+            if friction:
+                w = body.angular_velocity
+                wm = w + 0.5 * h * (w - memory[1 + i]) / memory[0] if memory[0] > 0.0 else w
+                memory[1 + i] = w
+                t = t - b_visc * wm - c_coul * math.tanh(wm / w_s)
+            body.torque = t
+        if friction:
+            memory[0] = h
+        if disturbed:
+            a = ee.angle + h * ee.angular_velocity
+            c, s = math.cos(a), math.sin(a)
+            rx, ry = c * lx - s * ly, s * lx + c * ly
+            ee.force = (fx, fy)
+            ee.torque = rx * fy - ry * fx
+        space.step(h)
+    drift_api(bodies, 0.5 * h)
 
 
 class PymunkPlant:
@@ -140,6 +179,11 @@ class PymunkPlant:
     Subclasses build ``self._space``, ``self._active`` (the actuated bodies),
     ``self._pivots`` (``(body_a, anchor_a, body_b, anchor_b)``), the end-effector
     ``self._ee = (body, lx, ly)`` and implement :meth:`reset`.
+
+    Attributes
+    ----------
+    substeps_taken : int
+        Chipmunk substeps since the last reset (what a simulated second costs).
     """
 
     n_active: int = 0
@@ -150,17 +194,19 @@ class PymunkPlant:
         self.params = model.params
         self.options = options
         self.physics_dt_s = options.physics_dt_s
+        self.max_substep_s = options.max_substep_s
         n = self.n_active
         self.tau_max_Nm = np.full(n, float(tau_max_Nm))
         self.encoder_resolution_rad = np.full(n, float(encoder_resolution_rad))
-        self._tau_max = float(tau_max_Nm)
         self._tau_shape = (n,)
-        self._tau_clip = self._tau_max if options.saturate else math.inf
+        self._tau_max = float(tau_max_Nm)
+        self._tau_clip = float(tau_max_Nm) if options.saturate else math.inf
         p = self.params
         self._b, self._c, self._ws = p.viscous_Nms, p.coulomb_Nm, p.coulomb_velocity_scale_rad_s
         self._friction = self._b > 0.0 or self._c > 0.0
         self._gravity = float(gravity_m_s2)
-        self._n_substeps = 0
+        self._n_ticks = 0
+        self.substeps_taken = 0
         self._after_step = None
         self._space, self._compiled = None, False      # until the subclass builds its space
         self.set_disturbance(options.disturbance_N)
@@ -168,9 +214,6 @@ class PymunkPlant:
     # ------------------------------------------------------------------ construction
     def _new_space(self) -> pymunk.Space:
         """A fresh space (a reset rebuilds it, so no warm-started impulse survives)."""
-        # raw cffi body handles must not outlive their Body wrappers (pymunk frees a body's
-        # constraints through the wrapper's handles): drop them before the old wrappers go
-        self._cbodies = ()
         self._teardown()
         self._space = pymunk.Space()
         self._space.iterations = self.options.iterations
@@ -178,7 +221,9 @@ class PymunkPlant:
         self._pivots = []
         self._active = []
         self._ee = None
-        self._n_substeps = 0
+        self._n_ticks = 0
+        self.substeps_taken = 0
+        self._memory = np.zeros(1 + self.n_active)   # [h_prev, ω_prev...] of the friction (see advance)
         return self._space
 
     def _teardown(self) -> None:
@@ -189,20 +234,18 @@ class PymunkPlant:
         ("Cannot remove a constraint that was not added to the space"). Removing
         every constraint and body first leaves nothing for the finalisers to undo."""
         space = getattr(self, "_space", None)
+        self._compiled = False   # the compiled loops hold raw addresses of this space's bodies
+        self._after_step = None
         if space is None:
             return
-        self._cspace = None
         if space.constraints:
             space.remove(*space.constraints)
         if space.bodies:
             space.remove(*space.bodies)
         self._space = None
-        self._plain = False
 
     def close(self) -> None:
         """Release the pymunk space (the plant cannot step until the next :meth:`reset`)."""
-        self._cbodies = ()
-        self._after_step = None
         self._teardown()
 
     def __del__(self) -> None:
@@ -220,36 +263,35 @@ class PymunkPlant:
 
     def _finish_build(self, active: list, ee: tuple, links: list) -> None:
         """Record the actuated bodies, the end-effector ``(body, lx, ly)`` and the link segments
-        ``[(body, l0, l1), ...]`` (see :func:`segment_points`) of a new build."""
+        ``[(body, l0, l1), ...]`` (see :func:`segment_points`; every dynamic body is a link)."""
         self._active = list(active)
         self._ee = ee
         self._links_spec = list(links)
-        self._cspace = self._space._space if _FAST else None
-        self._cbodies = tuple(b._body for b in self._active) if _FAST else ()
+        self._bodies = [b for b, _, _ in links]
         # the hot loops run compiled (robots.chipmunk_loop) when they can
         self._compiled = _FAST and chipmunk_loop.AVAILABLE and chipmunk_loop.poses_work()
         self._after_step = None   # [q..., qd..., x_E, y_E] after the last compiled step, None otherwise
         if self._compiled:   # addresses for the compiled loops (valid while the space and bodies live)
-            self._pspace = chipmunk_loop.pointer(self._cspace)
-            self._pbodies = np.array([chipmunk_loop.pointer(b) for b in self._cbodies], dtype=np.uint64)
+            ptr = chipmunk_loop.pointer
+            self._pspace = ptr(self._space._space)
+            self._pactive = np.array([ptr(b._body) for b in self._active], dtype=np.uint64)
+            self._pbodies = np.array([ptr(b._body) for b in self._bodies], dtype=np.uint64)
             eb, elx, ely = ee
-            self._pee, self._ee_local = chipmunk_loop.pointer(eb._body), np.array([elx, ely], dtype=float)
-            self._state_buf = np.empty(2 * len(self._cbodies) + 2)
-            self._plinks = np.array([chipmunk_loop.pointer(b._body) for b, _, _ in links], dtype=np.uint64)
+            self._pee, self._ee_local = ptr(eb._body), np.array([elx, ely], dtype=float)
+            self._state_buf = np.empty(2 * len(self._active) + 2)
             self._l0 = np.array([l0 for _, l0, _ in links], dtype=float)
             self._l1 = np.array([l1 for _, _, l1 in links], dtype=float)
             P = self._pivots
-            self._pivot_args = (np.array([chipmunk_loop.pointer(a._body) for a, _, _, _ in P], dtype=np.uint64),
+            self._pivot_args = (np.array([ptr(a._body) for a, _, _, _ in P], dtype=np.uint64),
                                 np.array([aa for _, aa, _, _ in P], dtype=float).reshape(-1, 2),
-                                np.array([chipmunk_loop.pointer(b._body) for _, _, b, _ in P], dtype=np.uint64),
+                                np.array([ptr(b._body) for _, _, b, _ in P], dtype=np.uint64),
                                 np.array([ab for _, _, _, ab in P], dtype=float).reshape(-1, 2))
-        self._update_plain()
 
     def link_segments(self) -> np.ndarray:
         """Current end points of the links [m], shape (n, 2, 2) (the order: see the subclass)."""
         if self._compiled:
             out = np.empty((self._l0.shape[0], 2, 2))
-            chipmunk_loop.segments(chipmunk_loop.ADDRESSES, self._plinks, self._l0, self._l1, out)
+            chipmunk_loop.segments(chipmunk_loop.ADDRESSES, self._pbodies, self._l0, self._l1, out)
             return out
         return segment_points(self._links_spec)
 
@@ -261,11 +303,6 @@ class PymunkPlant:
             raise ParameterError(f"disturbance f_W = {f_W!r} is not allowed: expected 2 finite numbers [N]")
         self._fx, self._fy = float(a[0]), float(a[1])
         self._disturbed = self._fx != 0.0 or self._fy != 0.0
-        self._update_plain()
-
-    def _update_plain(self) -> None:
-        """``_plain``: the compiled substep loop applies (a live space, no friction, no disturbance)."""
-        self._plain = self._compiled and self._space is not None and not (self._friction or self._disturbed)
 
     @property
     def disturbance_N(self) -> np.ndarray:
@@ -273,15 +310,30 @@ class PymunkPlant:
         return np.array([self._fx, self._fy])
 
     # ------------------------------------------------------------------ stepping
-    def step(self, tau_Nm, n_substeps: int = 1) -> None:
-        """Advance ``n_substeps · physics_dt_s`` with the torques ``tau_Nm`` [N·m] held.
+    def substeps_for(self, n_ticks: int) -> tuple[int, float]:
+        """``(k, h)``: ``n_ticks`` ticks are integrated as ``k = ceil(n_ticks·physics_dt_s /
+        max_substep_s)`` substeps of ``h = n_ticks·physics_dt_s / k`` [s] (a relative 1e-9 is
+        forgiven, so that 10 ticks of 1e-4 s are 3 substeps of 1/3 ms)."""
+        T = n_ticks * self.physics_dt_s
+        k = max(1, math.ceil(T / self.max_substep_s * (1.0 - 1e-9)))
+        return k, T / k
 
-        The torque (clipped to ``±tau_max_Nm`` when ``saturate``), the smoothed
-        joint friction ``−b ω − c tanh(ω/ω_s)`` and the disturbance are re-applied
-        before every substep.
+    def step(self, tau_Nm, n_substeps: int = 1) -> None:
+        """Advance ``n_substeps · physics_dt_s`` (ticks) with the torques ``tau_Nm`` [N·m] held.
+
+        The interval is integrated in :meth:`substeps_for` substeps; before each,
+        the torque (clipped to ``±tau_max_Nm`` when ``saturate``) minus the smoothed
+        joint friction ``b ω̄ + c tanh(ω̄/ω_s)`` (``ω̄``: the rate extrapolated to the middle
+        of the substep) is set on the actuated bodies, and the
+        disturbance force on the end-effector.  Positions and velocities are
+        synchronised before and after (module docstring).  The compiled loop
+        (:func:`robots.chipmunk_loop.advance`) runs when it can; otherwise the same
+        operations on pymunk's public API (:func:`advance_api`).
 
         Raises
         ------
+        ParameterError
+            A torque is not finite, the count is not an integer >= 1, or the plant is closed.
         SimulationDiverged
             The state became non-finite.
         """
@@ -294,99 +346,55 @@ class PymunkPlant:
             if tau_Nm is None or tau_Nm.shape != self._tau_shape:
                 raise ParameterError(f"tau_Nm = {given!r} is not allowed: expected {self.n_active} finite "
                                      "torques [N·m]")
-        if self._plain and type(n_substeps) is int and n_substeps >= 1:
+        if type(n_substeps) is not int:
+            n_substeps = check_int("n_substeps", n_substeps, lo=1)
+        elif n_substeps < 1:
+            raise ParameterError(f"n_substeps = {n_substeps!r} is not allowed: expected an integer >= 1")
+        k, h = self.substeps_for(n_substeps)
+        if self._compiled:
             # the compiled loop checks, clips and steps (a non-finite torque is refused below)
             buf = self._state_buf
-            if chipmunk_loop.substeps(chipmunk_loop.ADDRESSES, self._pspace, self._pbodies, tau_Nm, self._tau_clip,
-                                      self.physics_dt_s, n_substeps, self._pee, self._ee_local, buf):
-                self._n_substeps += n_substeps
+            if chipmunk_loop.advance(chipmunk_loop.ADDRESSES, self._pspace, self._pactive, tau_Nm, self._tau_clip,
+                                     self._pbodies, h, k, self._friction, self._b, self._c, self._ws,
+                                     self._memory, self._disturbed, self._fx, self._fy, self._pee, self._ee_local, buf):
+                self._n_ticks += n_substeps
+                self.substeps_taken += k
                 self._after_step = state = buf.tolist()
                 if not math.isfinite(state[self.n_active]):
                     raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = "
                                              f"{self.t_s:.6g} s")
                 return
         taus = tau_Nm.tolist()
-        # a finite sum means finite terms (an inf or NaN term makes it inf or NaN); else check each
-        if not math.isfinite(sum(taus)) and not all(math.isfinite(t) for t in taus):
+        if not all(math.isfinite(t) for t in taus):
             raise ParameterError(f"tau_Nm = {given!r} is not allowed: expected {self.n_active} finite "
                                  "torques [N·m]")
-        if type(n_substeps) is not int:
-            n_substeps = check_int("n_substeps", n_substeps, lo=1)
-        elif n_substeps < 1:
-            raise ParameterError(f"n_substeps = {n_substeps!r} is not allowed: expected an integer >= 1")
         if self._space is None:
             raise ParameterError("the plant is closed: call reset() before step()")
-        if self.options.saturate:
-            m = self._tau_max
-            taus = [m if t > m else (-m if t < -m else t) for t in taus]
-        dt = self.physics_dt_s
-        self._after_step = None
-        if self._friction or self._disturbed:
-            self._step_loaded(taus, n_substeps, dt)
-        else:   # the public API (other pymunk builds, or the compiled loops unavailable)
-            for _ in range(n_substeps):
-                for body, t in zip(self._active, taus):
-                    body.torque = t
-                self._space.step(dt)
-        self._n_substeps += n_substeps
-        if not math.isfinite(_omega(self._cbodies[0]) if _FAST else self._active[0].angular_velocity):
-            raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = {self.t_s:.6g} s")
-
-    def _step_loaded(self, taus: list, n_substeps: int, dt: float) -> None:
-        """Substeps with joint friction (:func:`robots.params.joint_friction_Nm`, inlined: it runs
-        per substep) and/or the end-effector disturbance re-applied each time."""
-        bv, bc, ws, tanh = self._b, self._c, self._ws, math.tanh
-        fx, fy, dist = self._fx, self._fy, self._disturbed
-        if _FAST:   # the same arithmetic on the cffi getters/setters
-            cspace, cstep, set_t, set_f = self._cspace, _lib.cpSpaceStep, _lib.cpBodySetTorque, _lib.cpBodySetForce
-            pairs = list(zip(self._cbodies, taus))
-            eb, elx, ely = self._ee
-            eb = eb._body
-            force = (fx, fy)
-            for _ in range(n_substeps):
-                for body, t in pairs:
-                    w = _omega(body)
-                    set_t(body, t - bv * w - bc * tanh(w / ws))
-                if dist:
-                    r = _rot(eb)
-                    c, s = r.x, r.y
-                    rx, ry = c * elx - s * ely, s * elx + c * ely
-                    set_f(eb, force)
-                    set_t(eb, rx * fy - ry * fx)
-                cstep(cspace, dt)
-            return
-        pairs = list(zip(self._active, taus))
+        m = self._tau_clip
+        held = [m if t > m else (-m if t < -m else t) for t in taus]
         eb, elx, ely = self._ee
-        for _ in range(n_substeps):
-            for body, t in pairs:
-                w = body.angular_velocity
-                body.torque = t - bv * w - bc * tanh(w / ws)
-            if dist:
-                c, s = eb.rotation_vector
-                rx, ry = c * elx - s * ely, s * elx + c * ely
-                eb.force = (fx, fy)
-                eb.torque = rx * fy - ry * fx
-            self._space.step(dt)
+        advance_api(self._space, self._active, held, self._bodies, h, k, self._friction, self._b, self._c,
+                    self._ws, self._memory, self._disturbed, self._fx, self._fy, eb, elx, ely)
+        self._n_ticks += n_substeps
+        self.substeps_taken += k
+        if not math.isfinite(self._active[0].angular_velocity):
+            raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = {self.t_s:.6g} s")
 
     # ------------------------------------------------------------------ readout
     @property
     def t_s(self) -> float:
         """Simulated time since the last reset [s]."""
-        return self._n_substeps * self.physics_dt_s
+        return self._n_ticks * self.physics_dt_s
 
     @property
     def q(self) -> np.ndarray:
         """True active joint angles [rad] (absolute, continuous)."""
-        if _FAST:
-            return np.array([_angle(b) for b in self._cbodies])
-        return np.array([b.angle for b in self._active])
+        return np.array(self.state_lists()[0])
 
     @property
     def qd(self) -> np.ndarray:
         """True active joint rates [rad/s]."""
-        if _FAST:
-            return np.array([_omega(b) for b in self._cbodies])
-        return np.array([b.angular_velocity for b in self._active])
+        return np.array(self.state_lists()[1])
 
     def state_lists(self) -> tuple[list, list]:
         """``(q, qd)`` as lists of floats (what the runner reads at every control tick)."""
@@ -394,9 +402,6 @@ class PymunkPlant:
         if s is not None:   # as the compiled step left it
             n = self.n_active
             return s[:n], s[n:2 * n]
-        if _FAST:
-            cb = self._cbodies
-            return [_angle(b) for b in cb], [_omega(b) for b in cb]
         return [b.angle for b in self._active], [b.angular_velocity for b in self._active]
 
     def read_encoders(self) -> np.ndarray:
@@ -413,12 +418,6 @@ class PymunkPlant:
         s = self._after_step
         if s is not None:   # as the compiled step left it
             return s[-2], s[-1]
-        if _FAST:
-            b, lx, ly = self._ee
-            cb = b._body
-            p, r = _pos(cb), _rot(cb)
-            c, s = r.x, r.y
-            return p.x + c * lx - s * ly, p.y + s * lx + c * ly
         b, lx, ly = self._ee
         return world_point(b, lx, ly)
 
@@ -436,14 +435,6 @@ class PymunkPlant:
         if self._compiled:
             return chipmunk_loop.pivot_gap(chipmunk_loop.ADDRESSES, *self._pivot_args)
         gap = 0.0
-        if _FAST:
-            for a, (ax, ay), b, (bx, by) in self._pivots:
-                ca, cb = a._body, b._body
-                pa, ra, pb, rb = _pos(ca), _rot(ca), _pos(cb), _rot(cb)
-                dx = (pa.x + ra.x * ax - ra.y * ay) - (pb.x + rb.x * bx - rb.y * by)
-                dy = (pa.y + ra.y * ax + ra.x * ay) - (pb.y + rb.y * bx + rb.x * by)
-                gap = max(gap, math.hypot(dx, dy))
-            return gap
         for a, (ax, ay), b, (bx, by) in self._pivots:
             pa = world_point(a, ax, ay)
             pb = world_point(b, bx, by)

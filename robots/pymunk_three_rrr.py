@@ -2,7 +2,7 @@
 
 Six link bodies (origin at each CG, uniform bars: CG at L/2), three ground
 pivots at ``B_i``, three elbow pivots and two pins that join the distal tips
-directly (distal 1–2 and 1–3; a light hub body opens 0.5 mm gaps, DESIGN.md §3).
+directly (distal 1–2 and 1–3; a light hub body would open 0.5 mm gaps).
 The reflected rotor inertia ``J_r N²`` is added to each proximal body.  No
 gravity (horizontal plane).  Implements :class:`vservo.interfaces.Plant`.
 """
@@ -56,7 +56,7 @@ class ThreeRRRPlant(PymunkPlant):
         else:
             qa = floats("q", q, 3)
             x, y = td.fk_point(self.model._k, *qa)
-            qi, _ = self.model.ik((x, y), q_near=qa)
+            qi = self.model.ik((x, y), q_near=qa)
             err = float(np.max(np.abs(qi - np.array(qa))))
             if err > 1e-6:
                 raise ParameterError(f"q = {q!r} is not allowed: not loop-consistent (arm angles off by {err:.3g} "
@@ -76,7 +76,7 @@ class ThreeRRRPlant(PymunkPlant):
         x, y = floats("p_WE", p_WE, 2)
         vx, vy = floats("v_WE", v_WE, 2)
         p, m = self.params, self.model
-        q, a = m.ik((x, y), q_near=q_near)
+        q, a = m.ik_arms((x, y), q_near=q_near)
         W = m.W((x, y))
         rates = W @ np.array([vx, vy])
         L, h = p.L_m, 0.5 * p.L_m

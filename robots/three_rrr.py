@@ -49,8 +49,9 @@ class ThreeRRR:
         self._k = td.constants(self.params)
 
     # ------------------------------------------------------------------ kinematics
-    def ik(self, x, q_near=None) -> tuple[np.ndarray, np.ndarray]:
-        """Per-arm inverse kinematics with the branches ``params.branches`` (sign of sin α_i).
+    def ik(self, x, q_near=None) -> np.ndarray:
+        """Inverse kinematics: the active angles ``q`` (3,) [rad] at ``X`` (as :meth:`FiveBar.ik`:
+        the active joints only; :meth:`ik_arms` also gives the passive angles).
 
         Parameters
         ----------
@@ -58,6 +59,23 @@ class ThreeRRR:
             End-effector ``X`` [m].
         q_near : array_like, shape (3,), optional
             Unwrap the active angles to within π of these [rad] (default: [−π, π)).
+
+        Raises
+        ------
+        UnreachablePoint
+            ``X`` is more than 2L from a base.
+        SingularConfiguration
+            An arm is stretched or folded (``|sin α_i|`` < ``singular_tol``).
+        """
+        return self.ik_arms(x, q_near)[0]
+
+    def ik_arms(self, x, q_near=None) -> tuple[np.ndarray, np.ndarray]:
+        """Per-arm inverse kinematics with the branches ``params.branches`` (sign of sin α_i).
+
+        Parameters
+        ----------
+        x, q_near
+            As :meth:`ik`.
 
         Returns
         -------
@@ -68,10 +86,8 @@ class ThreeRRR:
 
         Raises
         ------
-        UnreachablePoint
-            ``X`` is more than 2L from a base.
-        SingularConfiguration
-            An arm is stretched or folded (``|sin α_i|`` < ``singular_tol``).
+        UnreachablePoint, SingularConfiguration
+            As :meth:`ik`.
         """
         xx, yy = _vec("x", x, 2)
         q = np.empty(3)
@@ -156,7 +172,7 @@ class ThreeRRR:
 
     def joint_points(self, x) -> np.ndarray:
         """Bases, elbows and X [m], shape (7, 2): ``B1, B2, B3, E1, E2, E3, X``."""
-        q, _ = self.ik(x)
+        q = self.ik(x)
         L = self._k[0]
         B = np.array(self._k[1])
         E = B + L * np.column_stack([np.cos(q), np.sin(q)])
@@ -260,7 +276,7 @@ class ThreeRRR:
 
     def home(self) -> np.ndarray:
         """Active angles at the workspace centre [rad]."""
-        return self.ik(self.workspace_center())[0]
+        return self.ik(self.workspace_center())
 
     def workspace_map(self, x_m, y_m):
         """Reachability and conditioning of ``S`` on a grid (see :func:`robots.workspace.workspace_map`)."""

@@ -53,8 +53,7 @@ def workspace_map(model, x_m, y_m) -> WorkspaceMap:
     for iy, yy in enumerate(y):
         for ix, xx in enumerate(x):
             try:
-                sol = model.ik((xx, yy))
-                q = sol[0] if isinstance(sol, tuple) else sol
+                q = model.ik((xx, yy))
                 s = np.linalg.svd(model.actuation_jacobian(q), compute_uv=False)
             except (UnreachablePoint, SingularConfiguration):
                 continue

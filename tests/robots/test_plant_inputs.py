@@ -38,19 +38,23 @@ def test_a_closed_plant_refuses_to_step_until_reset():
 
 
 @pytest.mark.parametrize("name", ["five_bar", "three_rrr"])
-def test_public_api_fallback_gives_the_same_trajectory(name, monkeypatch):
-    # the fast paths call pymunk's private cffi layer (and the compiled substep loop of
-    # robots.chipmunk_loop calls its C functions); without them the public API must agree exactly
-    model = getattr(robots, name)()
+@pytest.mark.parametrize("loaded", [False, True])
+def test_public_api_fallback_gives_the_same_trajectory(name, loaded, monkeypatch):
+    # the compiled loop (robots.chipmunk_loop.advance) calls Chipmunk's C functions; the public-API
+    # fallback runs the same operations: they must agree to round-off, friction and disturbance
+    # included, over tick counts that change the substep from call to call (1, 3, 4, 7, 10 ticks)
+    p = robots.FiveBarParams if name == "five_bar" else robots.ThreeRRRParams
+    params = p(viscous_Nms=0.01, coulomb_Nm=0.005) if loaded else p()
+    model = getattr(robots, name)(params)
     paths = []
 
     def run():
-        plant = model.plant()
+        plant = model.plant(disturbance_N=(0.05, -0.03) if loaded else (0.0, 0.0))
         plant.reset(model.home())
         paths.append(plant._compiled)
         out = []
         for k in range(30):
-            plant.step(0.02 * np.cos(0.2 * k + np.arange(model.n_active)), 4)
+            plant.step(0.02 * np.cos(0.2 * k + np.arange(model.n_active)), (1, 3, 4, 7, 10)[k % 5])
             out.append(np.concatenate([plant.q, plant.qd, plant.p_WE, [plant.loop_gap_m()]]))
         out.append(plant.link_segments().ravel())
         return np.concatenate(out)
@@ -59,4 +63,5 @@ def test_public_api_fallback_gives_the_same_trajectory(name, monkeypatch):
     monkeypatch.setattr(pc, "_FAST", False)
     slow = run()
     assert paths == [chipmunk_loop.AVAILABLE and chipmunk_loop.poses_work(), False]
+    assert np.ptp(fast) > 0.1
     np.testing.assert_allclose(slow, fast, rtol=0, atol=1e-12)

@@ -13,7 +13,7 @@ from robots.reference import simulate_five_bar, simulate_three_rrr
 from vsbase.errors import ParameterError
 from vservo.interfaces import Plant
 
-HOLD_S = 0.01     # torque hold of the comparisons; the plant substeps at 1e-4 s (100 per hold)
+HOLD_S = 0.01     # torque hold of the comparisons: 100 ticks of 1e-4 s, 30 substeps of 1/3 ms
 GAP_MAX_M = 1e-5  # loop-closure gap limit: 0.01 mm (issue 3)
 
 
@@ -77,19 +77,20 @@ def test_five_bar_hanging_swing_matches_the_analytic_model(fb_hanging):
     plant.reset(q0, (0.3, -0.2))
     q, _, gap = _run(plant, taus, 100)
     assert np.ptp(q_ref[:, 0]) > 0.5             # a real swing
-    # issue 3: ≤ 1e-3 rad over 2 s; measured ≈ 3e-4 rad (pymunk's half-substep position lag)
-    assert np.max(np.abs(q - q_ref)) < 1e-3
+    # issue 3 asked ≤ 1e-3 rad over 2 s; with the synchronised readout and 1/3 ms substeps it is
+    # 4.0e-5 rad (it was 3e-4 rad with pymunk's raw positions, half a substep behind)
+    assert np.max(np.abs(q - q_ref)) < 1e-4
     assert gap < GAP_MAX_M
     # zero torque, from rest at q0: the swing's own energy scale is max(E) − min(V) ≈ 0.08 J (E0 ≈ −1.06 J
-    # is measured from the arbitrary datum y = 0). pymunk drifts by 5.2e-5 J at most over the 2 s (its position
-    # update lags half a substep); 2e-4 J is 0.25 % of the swing, checked at every 20 ms
+    # is measured from the arbitrary datum y = 0). The plant drifts by 1.3e-6 J at most over the 2 s (5.2e-5 J
+    # with pymunk's raw positions); 1e-5 J is 0.01 % of the swing, checked at every 20 ms
     plant.reset(q0, (0.3, -0.2))
     E0 = plant.energy()
     drift = []
     for _ in range(100):
         _run(plant, np.zeros((1, 2)), 200)
         drift.append(plant.energy() - E0)
-    assert np.max(np.abs(drift)) < 2e-4
+    assert np.max(np.abs(drift)) < 1e-5
 
 
 def test_five_bar_working_mode_short_horizon_matches(fb):
@@ -101,12 +102,13 @@ def test_five_bar_working_mode_short_horizon_matches(fb):
     plant.reset(q0)
     q, _, gap = _run(plant, taus, 100)
     assert np.ptp(q_ref[:, 0]) > 0.05
-    assert np.max(np.abs(q - q_ref)) < 1e-3 and gap < GAP_MAX_M
+    # measured 4.4e-7 rad
+    assert np.max(np.abs(q - q_ref)) < 5e-6 and gap < GAP_MAX_M
 
 
 def test_three_rrr_matches_the_analytic_model(rrr, rrr_plant):
     x0, v0 = np.array([0.01, -0.005]), np.array([0.002, -0.001])
-    q0, a0 = rrr.ik(x0)
+    q0, a0 = rrr.ik_arms(x0)
     S0 = rrr.S(q0, a0)
     t = np.arange(200) * HOLD_S                  # 2 s
     F = np.column_stack([0.05 * np.cos(2 * np.pi * t), -0.04 * np.cos(2 * np.pi * 0.7 * t)])
@@ -116,10 +118,10 @@ def test_three_rrr_matches_the_analytic_model(rrr, rrr_plant):
     np.testing.assert_allclose(rrr_plant.v_WE, v0, atol=1e-12)
     _, p, gap = _run(rrr_plant, taus, 100)
     assert np.ptp(x_ref[:, 0]) > 0.01            # it moves over a centimetre
-    # issue 3: ≤ 0.1 mm over 2 s; measured ≈ 0.002 mm
-    assert np.max(np.linalg.norm(p - x_ref, axis=1)) < 1e-4
+    # issue 13: ≤ 1e-3 mm over 2 s; measured 1.6e-6 mm (0.002 mm with the raw positions)
+    assert np.max(np.linalg.norm(p - x_ref, axis=1)) < 1e-6
     assert gap < GAP_MAX_M
-    np.testing.assert_allclose(rrr_plant.q_passive, rrr.ik(rrr_plant.p_WE)[1], atol=1e-6)
+    np.testing.assert_allclose(rrr_plant.q_passive, rrr.ik_arms(rrr_plant.p_WE)[1], atol=1e-6)
 
 
 def test_disturbance_and_friction_match_the_model():
@@ -134,19 +136,22 @@ def test_disturbance_and_friction_match_the_model():
     plant.reset()
     _, p, gap = _run(plant, taus, 100)
     assert np.linalg.norm(x_ref[-1]) > 5e-3
-    assert np.max(np.linalg.norm(p - x_ref, axis=1)) < 1e-4 and gap < GAP_MAX_M
+    # measured 1.6e-8 m: friction at the mid-substep rate, the force's lever arm where Chipmunk applies it
+    assert np.max(np.linalg.norm(p - x_ref, axis=1)) < 2e-7 and gap < GAP_MAX_M
     fb = robots.five_bar(FiveBarParams(assembly_mode=-1, viscous_Nms=0.01, coulomb_Nm=0.005))
     plant = fb.plant(disturbance_N=(0.1, -0.2))
     q0 = np.array([-1.2, -1.9])
     _, q_ref, _ = simulate_five_bar(fb, q0, (0.0, 0.0), np.zeros((50, 2)), HOLD_S, f_WE=(0.1, -0.2))
     plant.reset(q0)
     q, _, gap = _run(plant, np.zeros((50, 2)), 100)
-    assert np.max(np.abs(q - q_ref)) < 1e-3 and gap < GAP_MAX_M
+    assert np.ptp(q_ref[:, 0]) > 0.5
+    # measured 2.4e-5 rad (3.6e-4 rad with the friction taken at the substep's start rate)
+    assert np.max(np.abs(q - q_ref)) < 1e-4 and gap < GAP_MAX_M
 
 
 def test_reset_and_readouts(fb, rrr):
     plant = rrr.plant()
-    q, a = rrr.ik((0.02, 0.03))
+    q, a = rrr.ik_arms((0.02, 0.03))
     plant.reset(q)
     np.testing.assert_allclose(plant.q, q, atol=1e-15)
     np.testing.assert_allclose(plant.q_passive, a, atol=1e-12)

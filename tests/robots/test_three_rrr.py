@@ -22,7 +22,7 @@ FD_RTOL = 1e-7   # central differences, eps = 1e-6 (see tests/robots/test_five_b
 @settings(max_examples=60, deadline=None)
 @given(coord, coord)
 def test_ik_fk_round_trip(rrr, x, y):
-    q, a = rrr.ik((x, y))
+    q, a = rrr.ik_arms((x, y))
     assert np.all(np.sin(a) > 0)                   # the default branches (+1, +1, +1)
     L = rrr.params.L_m
     for i, (bx, by) in enumerate(rrr.params.bases_W_m):   # X = B_i + L e(q_i) + L e(q_i + α_i)
@@ -37,8 +37,8 @@ def test_ik_fk_round_trip(rrr, x, y):
 @pytest.mark.parametrize("x", [(0.0, 0.0), (0.03, -0.02), (-0.04, 0.035)])
 def test_S_W_Wdot_against_finite_differences(rrr, x):
     x = np.array(x)
-    q, a = rrr.ik(x)
-    qa = lambda xx: np.r_[rrr.ik(xx)[0], rrr.ik(xx)[1]]   # noqa: E731
+    q, a = rrr.ik_arms(x)
+    qa = lambda xx: np.r_[rrr.ik_arms(xx)]   # noqa: E731
     W_fd = fd_jacobian(qa, x)
     np.testing.assert_allclose(rrr.W(x), W_fd, rtol=FD_RTOL, atol=1e-7)
     # eq. (33) with a + sign: S = ∂q_a/∂X row i = e(q_i+α_i)ᵀ/(L sin α_i)
@@ -75,7 +75,7 @@ def test_task_dynamics_structure(rrr, x):
 
 
 def test_joint_space_maps_are_consistent(rrr):
-    q = rrr.ik((0.02, 0.01))[0]
+    q = rrr.ik((0.02, 0.01))
     qd = rrr.actuation_jacobian(q) @ np.array([0.1, -0.05])
     S = rrr.actuation_jacobian(q)
     St_pinv = S @ np.linalg.inv(S.T @ S)
@@ -97,7 +97,7 @@ def test_joint_space_maps_are_consistent(rrr):
 
 
 def test_default_branches_give_an_isotropic_centre(rrr):
-    q, a = rrr.ik(rrr.workspace_center())
+    q, a = rrr.ik_arms(rrr.workspace_center())
     np.testing.assert_allclose(rrr.home(), q)
     S = rrr.S(q, a)
     sv = np.linalg.svd(S, compute_uv=False)
