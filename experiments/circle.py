@@ -14,7 +14,16 @@ Two starts:
     gains (Kp = 100, Kv = 500, Ki = 10) and joint friction — the seed's Figs. 11–13.
 
 Gains and friction left unset are chosen by the start (the resolved values are
-written to ``config.toml``).
+written to ``config.toml``).  ``controller.gain_reading`` reads the seed's printed
+gains as printed (``"as_printed"``, the default) or with Kp and Kv swapped
+(``"swapped"``: Kp = 500, Kv = 100 from rest).  As printed, Kv ≫ Kp makes the
+error decay with the slow root ≈ Kp/Kv = 0.2 /s; swapped, the same run converges
+within 1 s (both measured in the README's fidelity section).
+
+Joint friction lives in one place, the ``[robot]`` table (``robot.friction``,
+``robot.viscous_Nms``, ``robot.coulomb_Nm``, ``robot.coulomb_velocity_scale_rad_s``);
+the ``[model]`` table holds seed 000's Tables 1 and 2 without friction and refuses
+the friction keys with a message that names the ``robot.`` key.
 """
 
 from __future__ import annotations
@@ -32,6 +41,9 @@ from experiments.metrics import circle_metrics
 from robots import FiveBarParams
 from vsbase.errors import ParameterError, SingularConfiguration, UnreachablePoint
 from vsbase.params import check_choice, check_finite, check_nonnegative, check_positive, check_range
+
+#: the five-bar's friction fields, configured in ``[robot]`` only
+FRICTION_KEYS = ("viscous_Nms", "coulomb_Nm", "coulomb_velocity_scale_rad_s")
 from vservo.ctc import (
     EXPERIMENTAL_GAINS,
     SIMULATION_GAINS,
@@ -70,15 +82,22 @@ class TrajectoryConfig:
 
 @dataclass(frozen=True)
 class CTCConfig:
-    """Joint-space law and gains (``law = "pid"``: joint PID without the model, for comparison)."""
+    """Joint-space law and gains (``law = "pid"``: joint PID without the model, for comparison).
+
+    ``gain_reading``: how the seed's printed gains fill the unset ``kp``, ``kv``:
+    ``"as_printed"`` (Kp, Kv as printed) or ``"swapped"`` (Kp and Kv exchanged).
+    Gains set explicitly are used as given.
+    """
 
     law: str = "ctc"
     kp: float | None = None
     kv: float | None = None
     ki: float | None = None
+    gain_reading: str = "as_printed"
 
     def __post_init__(self) -> None:
         check_choice("controller.law", self.law, ("ctc", "pid"))
+        check_choice("controller.gain_reading", self.gain_reading, ("as_printed", "swapped"))
         for name in ("kp", "kv"):
             if getattr(self, name) is not None:
                 check_positive(f"controller.{name}", getattr(self, name))
@@ -88,15 +107,47 @@ class CTCConfig:
 
 @dataclass(frozen=True)
 class CircleRobotConfig:
-    """Joint friction of the five-bar (ours: the seed measures none); ``friction`` unset: by start."""
+    """Joint friction of the five-bar, ``τ_f = b ω + c tanh(ω/ω_s)`` [N·m] (ours: the seed measures
+    none), the one place it is configured; ``friction`` unset: on from rest, off on the trajectory."""
 
     friction: bool | None = None
     viscous_Nms: float = 0.01
     coulomb_Nm: float = 0.02
+    coulomb_velocity_scale_rad_s: float = 0.01
 
     def __post_init__(self) -> None:
         check_nonnegative("robot.viscous_Nms", self.viscous_Nms)
         check_nonnegative("robot.coulomb_Nm", self.coulomb_Nm)
+        check_positive("robot.coulomb_velocity_scale_rad_s", self.coulomb_velocity_scale_rad_s)
+
+
+@dataclass(frozen=True)
+class CircleModelParams(FiveBarParams):
+    """Seed 000's Tables 1 and 2 (:class:`FiveBarParams`) without the friction, which is ``[robot]``'s.
+
+    The friction fields stay unset (None, not written to ``config.toml``); giving
+    one is refused with the ``robot.`` key to use instead.
+    """
+
+    viscous_Nms: float | None = None
+    coulomb_Nm: float | None = None
+    coulomb_velocity_scale_rad_s: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in FRICTION_KEYS:
+            value = getattr(self, name)
+            if value is not None:
+                raise ParameterError(f"model.{name} = {value!r} is not allowed: the circle's joint friction is set "
+                                     f"in one place, robot.{name} (with robot.friction = true)")
+        object.__setattr__(self, "working_mode", self.five_bar_params().working_mode)   # validates the rest
+
+    def five_bar_params(self, friction: CircleRobotConfig | None = None) -> FiveBarParams:
+        """The model's :class:`FiveBarParams`, with ``friction``'s values (None: frictionless)."""
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(FiveBarParams)
+                  if f.name not in FRICTION_KEYS}
+        if friction is not None:
+            values.update({k: getattr(friction, k) for k in FRICTION_KEYS})
+        return FiveBarParams(**values)
 
 
 @dataclass(frozen=True)
@@ -113,7 +164,7 @@ class CircleConfig:
     trajectory: TrajectoryConfig = TrajectoryConfig()
     controller: CTCConfig = CTCConfig()
     robot: CircleRobotConfig = CircleRobotConfig()
-    model: FiveBarParams = FiveBarParams()  #: seed 000's Tables 1 and 2 (friction from ``robot``)
+    model: CircleModelParams = CircleModelParams()  #: seed 000's Tables 1 and 2 (friction from ``robot``)
 
     def __post_init__(self) -> None:
         check_common(self.duration_s, self.seed, self.physics_dt_s, self.control_dt_s)
@@ -140,17 +191,16 @@ class CircleExperiment(Experiment):
     def finalize(self, cfg: CircleConfig) -> CircleConfig:
         preset = SIMULATION_GAINS if cfg.start == "trajectory" else EXPERIMENTAL_GAINS
         c = cfg.controller
-        ctrl = dataclasses.replace(c, kp=preset.kp if c.kp is None else c.kp,
-                                   kv=preset.kv if c.kv is None else c.kv,
+        kp, kv = (preset.kv, preset.kp) if c.gain_reading == "swapped" else (preset.kp, preset.kv)
+        ctrl = dataclasses.replace(c, kp=kp if c.kp is None else c.kp,
+                                   kv=kv if c.kv is None else c.kv,
                                    ki=preset.ki if c.ki is None else c.ki)
         friction = cfg.start == "rest" if cfg.robot.friction is None else cfg.robot.friction
         return dataclasses.replace(cfg, controller=ctrl, robot=dataclasses.replace(cfg.robot, friction=friction))
 
     def build(self, cfg: CircleConfig) -> Setup:
         cfg = self.finalize(cfg)
-        params = cfg.model
-        if cfg.robot.friction:
-            params = dataclasses.replace(params, viscous_Nms=cfg.robot.viscous_Nms, coulomb_Nm=cfg.robot.coulomb_Nm)
+        params = cfg.model.five_bar_params(cfg.robot if cfg.robot.friction else None)
         model = robots.five_bar(params)
         tr = cfg.trajectory
         circle = _circle(tr)

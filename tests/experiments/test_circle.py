@@ -36,3 +36,37 @@ def test_circle_from_rest_with_experimental_gains_is_resolved(run_exp):
     assert "kp = 100.0" in text and "kv = 500.0" in text and "ki = 10.0" in text
     assert "friction = true" in text
     assert o.exit_code == 0
+
+
+def test_gain_reading_swaps_the_printed_gains_only(run_exp):
+    from experiments.circle import CircleConfig, CircleExperiment
+    from vsbase.params import override
+    exp = CircleExperiment()
+    c = exp.finalize(override(CircleConfig(), {"start": "rest", "controller.gain_reading": "swapped"}))
+    assert (c.controller.kp, c.controller.kv, c.controller.ki) == (500.0, 100.0, 10.0)
+    c = exp.finalize(override(CircleConfig(), {"start": "rest"}))
+    assert (c.controller.kp, c.controller.kv) == (100.0, 500.0)
+    # gains given explicitly are taken as given
+    c = exp.finalize(override(CircleConfig(), {"start": "rest", "controller.gain_reading": "swapped",
+                                               "controller.kp": "50"}))
+    assert (c.controller.kp, c.controller.kv) == (50.0, 100.0)
+
+
+def test_friction_is_configured_in_one_place(run_exp):
+    import pytest
+
+    from experiments.circle import CircleConfig, CircleExperiment
+    from vsbase.errors import ParameterError
+    from vsbase.params import override
+    o = run_exp("circle", ["duration_s=0.01", "start=rest", "robot.viscous_Nms=0.03"])
+    text = (o.out_dir / "config.toml").read_text()
+    # one value in the resolved file; [model] only notes the unset key as a comment
+    lines = [ln for ln in text.splitlines() if "viscous_Nms" in ln and not ln.startswith("#")]
+    assert lines == ["viscous_Nms = 0.03"]
+    setup = CircleExperiment().build(override(CircleConfig(), {"start": "rest", "robot.viscous_Nms": "0.03"}))
+    p = setup.plant.params
+    assert (p.viscous_Nms, p.coulomb_Nm, p.coulomb_velocity_scale_rad_s) == (0.03, 0.02, 0.01)
+    assert CircleExperiment().build(CircleConfig()).plant.params.viscous_Nms == 0.0   # trajectory start: off
+    for key in ("model.viscous_Nms", "model.coulomb_Nm", "model.coulomb_velocity_scale_rad_s"):
+        with pytest.raises(ParameterError, match=rf"{key} = 0.1 is not allowed: .* robot\.{key[6:]}"):
+            override(CircleConfig(), {key: "0.1"})
