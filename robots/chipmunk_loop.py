@@ -158,37 +158,38 @@ if AVAILABLE:
             _call_void_ptr_f64_f64(set_p, b, px + d * vx, py + d * vy)
 
     @njit(cache=True)
-    def advance(fns, space, active, taus, tau_max, bodies, h, k, friction, b_visc, c_coul, w_s, memory,
+    def advance(fns, space, active, taus, tau_max, bodies, lead, h, k, friction, b_visc, c_coul, w_s, memory,
                 disturbed, fx, fy, ee, ee_local, state):  # pragma: no cover - compiled
         """``k`` Chipmunk substeps of ``h`` [s] with the torque ``clip(taus[i], ±tau_max)`` [N·m]
-        held on ``active[i]``, from and back to a synchronised state.
+        held on ``active[i]``; ``state`` read as if the bodies were drifted by ``+h/2``.
 
         Chipmunk's step is semi-implicit Euler: positions move with the old
         velocities, then the velocities are updated.  Read right after a step, its
-        positions therefore lag its velocities by half a substep.  Between calls the
-        plant keeps positions and velocities at the same instant: this first drifts
-        every body in ``bodies`` by ``−h/2`` along its velocity, runs the ``k``
-        substeps, and drifts them by ``+h/2``.  The composition is the drift-kick-drift
-        leapfrog (second order), so the substep may change from one call to the next.
-        (Chipmunk warm-starts each substep's solver from the last one's impulses
-        scaled by the ratio of the substeps: a large change of substep, 0.1 ms
-        between runs of 1/3 ms, leaves the 20 iterations less converged.)
+        positions therefore lag its velocities by half a substep.  The plant removes
+        the lag: before the substeps every body in ``bodies`` is drifted by ``lead``
+        along its velocity (``−h/2`` from a synchronised state, ``(h_prev − h)/2``
+        from the previous call's, 0 when the substep is unchanged), and the state is
+        read ``h/2`` ahead (:func:`drift` does it on the bodies when the plant needs
+        their poses).  The composition is the drift-kick-drift leapfrog (second
+        order), so the substep may change from one call to the next.  (Chipmunk
+        warm-starts each substep's solver from the last one's impulses scaled by the
+        ratio of the substeps: a large change of substep, 0.1 ms between runs of
+        1/3 ms, leaves the 20 iterations less converged.)
 
         Before every substep the torque ``τ_i − b ω̄_i − c tanh(ω̄_i/ω_s)`` is set on
         ``active[i]`` (when ``friction``), with the rate extrapolated to the middle of
         the substep, ``ω̄ = ω + (h/2)(ω − ω_prev)/h_prev`` (second order, as the rest
         of the step; ``memory = [h_prev, ω_prev...]`` carries them from substep to
         substep and from call to call, ``h_prev = 0`` after a reset: ``ω̄ = ω``),
-        and, when ``disturbed``, the force
-        ``(fx, fy)`` [N] on the body ``ee`` with the torque ``r × F`` of its point
-        ``ee_local``, ``r`` taken at the pose the substep's drift reaches
-        (``θ + h ω``, where Chipmunk evaluates the forces).
+        and, when ``disturbed``, the force ``(fx, fy)`` [N] on the body ``ee`` with
+        the torque ``r × F`` of its point ``ee_local``, ``r`` taken at the pose the
+        substep's drift reaches (``θ + h ω``, where Chipmunk evaluates the forces).
 
         ``fns`` is :data:`ADDRESSES`; ``space``, ``active``, ``bodies`` and ``ee``
         (uint64) are :func:`pointer` values.  Returns False (and does nothing) when a
         torque is not finite; else True, with ``state`` (2m + 2) filled at the end:
-        the m angles [rad], the m rates [rad/s] of ``active`` and the world point
-        [m] of ``ee_local`` on ``ee``.
+        the m angles [rad] and the m rates [rad/s] of ``active`` and the world point
+        [m] of ``ee_local`` on ``ee``, all at the synchronised instant.
         """
         m = active.shape[0]
         held = np.empty(m)
@@ -197,9 +198,10 @@ if AVAILABLE:
             if not math.isfinite(t):
                 return False
             held[i] = -tau_max if t < -tau_max else (tau_max if t > tau_max else t)
-        step, set_torque, get_w, get_p, get_r, get_a, set_f = fns[0], fns[1], fns[2], fns[3], fns[4], fns[5], fns[9]
+        step, set_torque, get_w, get_p, get_a, get_v, set_f = fns[0], fns[1], fns[2], fns[3], fns[5], fns[6], fns[9]
         lx, ly = ee_local[0], ee_local[1]
-        drift(fns, bodies, -0.5 * h)
+        if lead != 0.0:
+            drift(fns, bodies, lead)
         for _ in range(k):
             for i in range(m):
                 t = held[i]
@@ -218,14 +220,17 @@ if AVAILABLE:
                 _call_void_ptr_f64_f64(set_f, ee, fx, fy)
                 _call_void_ptr_f64(set_torque, ee, rx * fy - ry * fx)
             _call_void_ptr_f64(step, space, h)
-        drift(fns, bodies, 0.5 * h)
+        d = 0.5 * h
         for i in range(m):
-            state[i] = _call_f64_ptr(get_a, active[i])
-            state[m + i] = _call_f64_ptr(get_w, active[i])
+            w = _call_f64_ptr(get_w, active[i])
+            state[i] = _call_f64_ptr(get_a, active[i]) + d * w
+            state[m + i] = w
+        a = _call_f64_ptr(get_a, ee) + d * _call_f64_ptr(get_w, ee)
         px, py = _call_vect_ptr(get_p, ee)
-        c, s = _call_vect_ptr(get_r, ee)
-        state[2 * m] = px + c * lx - s * ly
-        state[2 * m + 1] = py + s * lx + c * ly
+        vx, vy = _call_vect_ptr(get_v, ee)
+        c, s = math.cos(a), math.sin(a)
+        state[2 * m] = px + d * vx + c * lx - s * ly
+        state[2 * m + 1] = py + d * vy + s * lx + c * ly
         return True
 
 

@@ -9,13 +9,15 @@ equal substeps.
 
 Chipmunk integrates semi-implicit Euler (positions move with the old velocities,
 then the velocities are updated), so right after a substep of ``h`` its positions
-lag its velocities by ``h/2``.  The plant removes that lag: between calls the
-bodies' positions and velocities are at the same instant (every body is drifted
-by ``−h/2`` along its velocity before the substeps and by ``+h/2`` after them:
-the drift-kick-drift leapfrog, second order, valid for a substep that changes
-from call to call).  Everything the plant reports (joint angles and rates, the
-end-effector point, the link segments, the loop gap, the energy) is read from
-that synchronised state.
+lag its velocities by ``h/2``.  The plant removes that lag: what it reports is
+the state at one instant, positions drifted ``h/2`` ahead along the velocities
+(the drift-kick-drift leapfrog, second order, valid for a substep that changes
+from call to call).  The runner's readings (joint angles and rates, the
+end-effector point) come out of the substep loop that way; before anything reads
+the bodies' poses (link segments, loop gap, energy, passive angles) the bodies
+themselves are drifted the ``h/2`` (``_sync``), and the next step drifts them
+back by ``h/2`` of its own substep first.  With an unchanged substep and no pose
+read in between no drift is needed at all.
 
 Settings measured with pymunk 7.4: ``error_bias = 0`` on every pivot.  In
 Chipmunk the fraction of a pivot's positional error left after one substep is
@@ -143,15 +145,17 @@ def drift_api(bodies, d: float) -> None:
         b.position = (p.x + d * v.x, p.y + d * v.y)
 
 
-def advance_api(space: pymunk.Space, active, held, bodies, h: float, k: int, friction: bool, b_visc: float,
-                c_coul: float, w_s: float, memory, disturbed: bool, fx: float, fy: float, ee, lx: float,
-                ly: float) -> None:
+def advance_api(space: pymunk.Space, active, held, bodies, lead: float, h: float, k: int, friction: bool,
+                b_visc: float, c_coul: float, w_s: float, memory, disturbed: bool, fx: float, fy: float, ee,
+                lx: float, ly: float) -> list:
     """:func:`robots.chipmunk_loop.advance` on pymunk's public API (the same operations in the same order).
 
     ``held``: the clipped torques [N·m] (finite, checked by the caller); ``memory``:
     ``[h_prev, ω_prev...]`` of the friction's mid-substep rate (updated in place).
+    Returns the state ``[q..., qd..., x_E, y_E]`` at the synchronised instant.
     """
-    drift_api(bodies, -0.5 * h)
+    if lead != 0.0:
+        drift_api(bodies, lead)
     pairs = list(enumerate(zip(active, held)))
     for _ in range(k):
         for i, (body, t) in pairs:
@@ -170,7 +174,13 @@ def advance_api(space: pymunk.Space, active, held, bodies, h: float, k: int, fri
             ee.force = (fx, fy)
             ee.torque = rx * fy - ry * fx
         space.step(h)
-    drift_api(bodies, 0.5 * h)
+    d = 0.5 * h
+    ws = [b.angular_velocity for b in active]
+    state = [b.angle + d * w for b, w in zip(active, ws)] + ws
+    a = ee.angle + d * ee.angular_velocity
+    p, v = ee.position, ee.velocity
+    c, s = math.cos(a), math.sin(a)
+    return state + [p.x + d * v.x + c * lx - s * ly, p.y + d * v.y + s * lx + c * ly]
 
 
 class PymunkPlant:
@@ -224,6 +234,7 @@ class PymunkPlant:
         self._n_ticks = 0
         self.substeps_taken = 0
         self._memory = np.zeros(1 + self.n_active)   # [h_prev, ω_prev...] of the friction (see advance)
+        self._ahead_s = 0.0   # the synchronised instant is this far [s] ahead of the bodies' poses
         return self._space
 
     def _teardown(self) -> None:
@@ -270,7 +281,7 @@ class PymunkPlant:
         self._bodies = [b for b, _, _ in links]
         # the hot loops run compiled (robots.chipmunk_loop) when they can
         self._compiled = _FAST and chipmunk_loop.AVAILABLE and chipmunk_loop.poses_work()
-        self._after_step = None   # [q..., qd..., x_E, y_E] after the last compiled step, None otherwise
+        self._after_step = None   # [q..., qd..., x_E, y_E] after the last step, None after a reset
         if self._compiled:   # addresses for the compiled loops (valid while the space and bodies live)
             ptr = chipmunk_loop.pointer
             self._pspace = ptr(self._space._space)
@@ -287,8 +298,19 @@ class PymunkPlant:
                                 np.array([ptr(b._body) for _, _, b, _ in P], dtype=np.uint64),
                                 np.array([ab for _, _, _, ab in P], dtype=float).reshape(-1, 2))
 
+    def _sync(self) -> None:
+        """Drift the bodies to the synchronised instant (before anything reads their poses)."""
+        d = self._ahead_s
+        if d != 0.0:
+            if self._compiled:
+                chipmunk_loop.drift(chipmunk_loop.ADDRESSES, self._pbodies, d)
+            else:
+                drift_api(self._bodies, d)
+            self._ahead_s = 0.0
+
     def link_segments(self) -> np.ndarray:
         """Current end points of the links [m], shape (n, 2, 2) (the order: see the subclass)."""
+        self._sync()
         if self._compiled:
             out = np.empty((self._l0.shape[0], 2, 2))
             chipmunk_loop.segments(chipmunk_loop.ADDRESSES, self._pbodies, self._l0, self._l1, out)
@@ -351,14 +373,16 @@ class PymunkPlant:
         elif n_substeps < 1:
             raise ParameterError(f"n_substeps = {n_substeps!r} is not allowed: expected an integer >= 1")
         k, h = self.substeps_for(n_substeps)
+        lead = self._ahead_s - 0.5 * h   # from the state the bodies are in to h/2 behind
         if self._compiled:
             # the compiled loop checks, clips and steps (a non-finite torque is refused below)
             buf = self._state_buf
             if chipmunk_loop.advance(chipmunk_loop.ADDRESSES, self._pspace, self._pactive, tau_Nm, self._tau_clip,
-                                     self._pbodies, h, k, self._friction, self._b, self._c, self._ws,
+                                     self._pbodies, lead, h, k, self._friction, self._b, self._c, self._ws,
                                      self._memory, self._disturbed, self._fx, self._fy, self._pee, self._ee_local, buf):
                 self._n_ticks += n_substeps
                 self.substeps_taken += k
+                self._ahead_s = 0.5 * h
                 self._after_step = state = buf.tolist()
                 if not math.isfinite(state[self.n_active]):
                     raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = "
@@ -373,10 +397,12 @@ class PymunkPlant:
         m = self._tau_clip
         held = [m if t > m else (-m if t < -m else t) for t in taus]
         eb, elx, ely = self._ee
-        advance_api(self._space, self._active, held, self._bodies, h, k, self._friction, self._b, self._c,
-                    self._ws, self._memory, self._disturbed, self._fx, self._fy, eb, elx, ely)
+        self._after_step = advance_api(self._space, self._active, held, self._bodies, lead, h, k, self._friction,
+                                       self._b, self._c, self._ws, self._memory, self._disturbed, self._fx,
+                                       self._fy, eb, elx, ely)
         self._n_ticks += n_substeps
         self.substeps_taken += k
+        self._ahead_s = 0.5 * h
         if not math.isfinite(self._active[0].angular_velocity):
             raise SimulationDiverged(f"{self.model.name} plant state is not finite at t = {self.t_s:.6g} s")
 
@@ -399,9 +425,10 @@ class PymunkPlant:
     def state_lists(self) -> tuple[list, list]:
         """``(q, qd)`` as lists of floats (what the runner reads at every control tick)."""
         s = self._after_step
-        if s is not None:   # as the compiled step left it
+        if s is not None:   # as the last step left it
             n = self.n_active
             return s[:n], s[n:2 * n]
+        self._sync()
         return [b.angle for b in self._active], [b.angular_velocity for b in self._active]
 
     def read_encoders(self) -> np.ndarray:
@@ -416,14 +443,16 @@ class PymunkPlant:
     def p_WE_xy(self) -> tuple[float, float]:
         """:attr:`p_WE` as two floats (no array: what the runner samples for the camera)."""
         s = self._after_step
-        if s is not None:   # as the compiled step left it
+        if s is not None:   # as the last step left it
             return s[-2], s[-1]
+        self._sync()
         b, lx, ly = self._ee
         return world_point(b, lx, ly)
 
     @property
     def v_WE(self) -> np.ndarray:
         """True end-effector velocity [m/s], world frame."""
+        self._sync()
         b, lx, ly = self._ee
         c, s = b.rotation_vector
         rx, ry = c * lx - s * ly, s * lx + c * ly
@@ -432,6 +461,7 @@ class PymunkPlant:
 
     def loop_gap_m(self) -> float:
         """Largest distance between the two bodies' copies of any pivot [m]."""
+        self._sync()
         if self._compiled:
             return chipmunk_loop.pivot_gap(chipmunk_loop.ADDRESSES, *self._pivot_args)
         gap = 0.0
@@ -443,6 +473,7 @@ class PymunkPlant:
 
     def energy(self) -> float:
         """Kinetic plus gravitational energy of the bodies [J] (y from the world origin)."""
+        self._sync()
         g = -self._space.gravity.y
         e = 0.0
         for b in self._space.bodies:

@@ -91,6 +91,7 @@ class FiveBarPlant(PymunkPlant):
     @property
     def passive_angles(self) -> np.ndarray:
         """True coupler angles ``(θ3, θ4)`` [rad], absolute."""
+        self._sync()
         return np.array([self._links[1][0].angle, self._links[2][0].angle])
 
     def link_segments(self) -> np.ndarray:

@@ -102,6 +102,7 @@ class ThreeRRRPlant(PymunkPlant):
     @property
     def q_passive(self) -> np.ndarray:
         """True passive relative angles ``α_i = θ_distal,i − q_i`` [rad]."""
+        self._sync()
         return np.array([d.angle - b.angle for b, d in zip(self._prox, self._dist)])
 
     def read_passive_encoders(self) -> np.ndarray:
