@@ -41,9 +41,6 @@ from experiments.metrics import circle_metrics
 from robots import FiveBarParams
 from vsbase.errors import ParameterError, SingularConfiguration, UnreachablePoint
 from vsbase.params import check_choice, check_finite, check_nonnegative, check_positive, check_range
-
-#: the five-bar's friction fields, configured in ``[robot]`` only
-FRICTION_KEYS = ("viscous_Nms", "coulomb_Nm", "coulomb_velocity_scale_rad_s")
 from vservo.ctc import (
     EXPERIMENTAL_GAINS,
     SIMULATION_GAINS,
@@ -57,6 +54,8 @@ from vservo.experiment import Experiment, Setup
 from vservo.loop import LoopOptions, RunResult
 from vservo.references import CartesianCircle, CartesianCircleParams
 
+#: the five-bar's friction fields, configured in ``[robot]`` only
+FRICTION_KEYS = ("viscous_Nms", "coulomb_Nm", "coulomb_velocity_scale_rad_s")
 #: the seed's simulation figures (Figs. 8–10), shown beside ours
 PAPER = {"max_joint_error_rad": 0.014, "max_joint_velocity_error_rad_s": 0.008, "max_abs_torque_Nm": 0.4}
 
