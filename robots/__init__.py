@@ -19,8 +19,11 @@ Common interface of both models (used by the controllers): ``name``,
 ``mass_matrix(q_active)``, ``bias(q_active, qd_active)``, ``gravity(q_active)``,
 ``home()``, ``workspace_center()``,
 ``workspace_map(x, y)``, ``plant(**options)``.
-One-pass evaluations for controllers: ``FiveBar.terms(q, qd)`` (joint-space M, bias,
-S) and ``ThreeRRR.task_terms(q, qd)`` (task-space M, CẊ + N, S).
+``ik(p)`` returns the active angles on both (``ThreeRRR.ik_arms(x)`` adds the
+passive ones).  One-pass evaluations for controllers: ``FiveBar.ctc_terms(q, qd)``
+(joint-space M, bias as floats; ``terms`` wraps it with S as arrays) and
+``ThreeRRR.task_terms(q, qd)`` (task-space M, CẊ + N, S).  The pymunk plants'
+accuracy against the analytic models per substep size: :mod:`robots.plant_accuracy`.
 ``robots`` never imports ``vservo`` or ``experiments``.
 """
 

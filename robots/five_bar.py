@@ -1,6 +1,6 @@
 """The 2-RR five-bar of seed 000: kinematics, joint- and task-space dynamics.
 
-Conventions (DESIGN.md §3): crank 5 (actuated θ5) pivots at A = (0, 0), crank 2
+Conventions: crank 5 (actuated θ5) pivots at A = (0, 0), crank 2
 (actuated θ2) at (L1, 0); coupler 3 hangs from crank 2's tip B, coupler 4 from
 crank 5's tip D; they meet at the end-effector P.  Angles are absolute from +x
 [rad]; ``q = (θ2, θ5)`` in the paper's order; ``p = (x, y)`` [m].
@@ -231,13 +231,12 @@ class FiveBar:
 
     def mass_matrix(self, q) -> np.ndarray:
         """``M(θ) = Σ J_iᵀ M_i J_i`` (eq. 45) [kg·m²], (2, 2), symmetric positive definite."""
-        M00, M01, M11 = self._dyn(q)[:3]
+        M00, M01, M11 = self._dyn(q)[:3]   # (no bias: the rates are not needed)
         return np.array([[M00, M01], [M01, M11]])
 
     def gravity(self, q) -> np.ndarray:
         """``g(θ) = Σ J_iᵀ m_i g`` (eqs. 47, 49): the torques that hold the robot still [N·m]."""
-        out = self._dyn(q)
-        return np.array([out[3], out[4]])
+        return np.array(self.gravity_floats(q))
 
     def coriolis(self, q, qd) -> np.ndarray:
         """``C(θ, ω) ω = Σ J_iᵀ M_i (J̇_i ω)`` (eq. 46) [N·m]."""
@@ -246,8 +245,7 @@ class FiveBar:
 
     def bias(self, q, qd) -> np.ndarray:
         """``C(θ, ω) ω + g(θ)`` [N·m], shape (2,)."""
-        out = self._dyn(q, qd)
-        return np.array([out[5] + out[3], out[6] + out[4]])
+        return np.array(self.ctc_terms(q, qd)[3:])
 
     def coriolis_matrix(self, q, qd) -> np.ndarray:
         """The Christoffel matrix ``C(θ, ω)`` (2, 2) [kg·m²/s], ``Ṁ − 2C`` skew.
@@ -288,18 +286,15 @@ class FiveBar:
         return float(0.5 * w @ self.mass_matrix(q) @ w + V)
 
     def terms(self, q, qd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(M, bias, S)`` in one pass (what a computed-torque controller needs each tick)."""
-        t2, t5 = _vec2("q", q)
-        w2, w5 = _vec2("qd", qd)
-        k = self._k
-        st = self._state(t2, t5)
-        M00, M01, M11, G0, G1, C0, C1 = fd.dynamics(k, st, fd.passive_rows(k, st), w2, w5)
-        a, b, c, d = fd.inverse_jacobian(k, st)
-        return (np.array([[M00, M01], [M01, M11]]), np.array([C0 + G0, C1 + G1]),
-                np.array([[a, b], [c, d]]))
+        """``(M, bias, S)`` in one pass (what a computed-torque controller needs each tick): the arrays
+        of :meth:`ctc_terms` and :meth:`actuation_rows`."""
+        M00, M01, M11, b0, b1 = self.ctc_terms(q, qd)
+        (a, b), (c, d) = self.actuation_rows(q)
+        return np.array([[M00, M01], [M01, M11]]), np.array([b0, b1]), np.array([[a, b], [c, d]])
 
     def ctc_terms(self, q, qd) -> tuple[float, float, float, float, float]:
-        """``(M00, M01, M11, b0, b1)``: :meth:`mass_matrix` and :meth:`bias` as plain floats in one pass."""
+        """``(M00, M01, M11, b0, b1)``: :meth:`mass_matrix` and :meth:`bias` (= C ω + g) as plain floats
+        in one pass (the implementation behind :meth:`terms`, :meth:`mass_matrix` and :meth:`bias`)."""
         M00, M01, M11, G0, G1, C0, C1 = self._dyn(q, qd)
         return M00, M01, M11, C0 + G0, C1 + G1
 
@@ -310,7 +305,7 @@ class FiveBar:
         return [(a, b), (c, d)]
 
     def gravity_floats(self, q) -> tuple[float, float]:
-        """:meth:`gravity` as two plain floats."""
+        """:meth:`gravity` as two plain floats [N·m] (the implementation behind :meth:`gravity`)."""
         out = self._dyn(q)
         return out[3], out[4]
 

@@ -44,7 +44,7 @@ def _check_friction(p) -> None:
 class FiveBarParams:
     """The 2-RR five-bar of seed 000 (Tables 1 and 2), in SI units.
 
-    Geometry (DESIGN.md §3): the left crank (link 5, actuated angle θ5) pivots at
+    Geometry: the left crank (link 5, actuated angle θ5) pivots at
     A = (0, 0), the right crank (link 2, actuated θ2) at (L1, 0); coupler 3 hangs
     from the tip of crank 2, coupler 4 from the tip of crank 5 and both meet at the
     end-effector P.  All angles are absolute, from +x.  Centres of gravity lie on
@@ -176,7 +176,7 @@ class FiveBarParams:
 
 @dataclass(frozen=True)
 class ThreeRRRParams:
-    """The redundantly actuated 3-RRR of seed 001 with the defaults of DESIGN.md §3.
+    """The redundantly actuated 3-RRR of seed 001 with the lab's defaults (below).
 
     Arm i: actuated base joint at ``B_i`` (absolute angle ``q_i``), proximal link
     ``L``, passive relative joint ``α_i``, distal link ``L``; the three distal tips

@@ -36,7 +36,7 @@ class ThreeRRR:
     Parameters
     ----------
     params : ThreeRRRParams, optional
-        Geometry, inertia, branches; DESIGN.md §3 defaults.
+        Geometry, inertia, branches; the lab's defaults (:class:`ThreeRRRParams`).
     """
 
     name = "three_rrr"
@@ -150,8 +150,9 @@ class ThreeRRR:
         return [(S[0], S[1]), (S[2], S[3]), (S[4], S[5])]
 
     def gravity_floats(self, q_active) -> tuple[float, float, float]:
-        """:meth:`gravity` as plain floats (horizontal plane: zeros)."""
-        return tuple(self.gravity(q_active).tolist())
+        """:meth:`gravity` as plain floats [N·m] (horizontal plane: zeros; the angles are checked)."""
+        _vec("q_active", q_active, 3)
+        return 0.0, 0.0, 0.0
 
     def W(self, x) -> np.ndarray:
         """``W = ∂q/∂X`` (6, 2), rows ``(q1, q2, q3, α1, α2, α3)`` [1/m]."""
@@ -262,8 +263,7 @@ class ThreeRRR:
 
     def gravity(self, q_active) -> np.ndarray:
         """Zeros (3,) [N·m]: horizontal plane."""
-        _vec("q_active", q_active, 3)
-        return np.zeros(3)
+        return np.array(self.gravity_floats(q_active))
 
     def friction(self, qd_active) -> np.ndarray:
         """Active-joint friction torque ``b ω + c tanh(ω/ω_s)`` [N·m]."""
@@ -293,5 +293,5 @@ class ThreeRRR:
 
 
 def three_rrr(params: ThreeRRRParams | None = None) -> ThreeRRR:
-    """The 3-RRR model (DESIGN.md §3 defaults unless ``params`` is given)."""
+    """The 3-RRR model (:class:`ThreeRRRParams` defaults unless ``params`` is given)."""
     return ThreeRRR(params)

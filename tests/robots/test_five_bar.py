@@ -194,3 +194,27 @@ def test_home_is_the_ik_of_its_own_point_in_both_assembly_modes(assembly):
     M_q = fb.mass_matrix(q)
     Jinv = fb.actuation_jacobian(q)
     np.testing.assert_allclose(fb.task_mass_matrix(fb.fk(q)), Jinv.T @ M_q @ Jinv, rtol=1e-9)
+
+
+def test_float_terms_are_what_the_array_methods_wrap(fb):
+    # ctc_terms / gravity_floats / actuation_rows are the implementation; terms, mass_matrix, bias,
+    # gravity and actuation_jacobian wrap them (bit-identical); gravity is checked independently as
+    # the gradient of the potential energy (central differences, 1e-7 relative)
+    for p, qd in (((0.0775, 0.35), (0.3, -0.2)), ((0.02, 0.3), (-1.0, 0.4))):
+        q = fb.ik(p)
+        M00, M01, M11, b0, b1 = fb.ctc_terms(q, qd)
+        np.testing.assert_array_equal(fb.mass_matrix(q), [[M00, M01], [M01, M11]])
+        np.testing.assert_array_equal(fb.bias(q, qd), [b0, b1])
+        np.testing.assert_array_equal(fb.gravity(q), fb.gravity_floats(q))
+        np.testing.assert_array_equal(fb.actuation_jacobian(q), fb.actuation_rows(q))
+        g_fd = fd_jacobian(lambda qq: fb.energy(qq, (0.0, 0.0)), q)
+        np.testing.assert_allclose(fb.gravity_floats(q), g_fd, rtol=1e-7)
+        assert all(type(v) is float for v in fb.gravity_floats(q))
+
+
+def test_hanging_mode_workspace_center_is_below_the_crank_tips(fb_hanging):
+    # cranks straight down, θ2 = θ5 = −π/2: tips B = (L1, −L2), D = (0, −L5) at one height; equal
+    # couplers meet half-way between them, sqrt(L3² − (L1/2)²) below: (0.1, −0.15 − √0.08) m
+    p = fb_hanging.workspace_center()
+    np.testing.assert_allclose(p, (0.1, -0.15 - math.sqrt(0.3 ** 2 - 0.1 ** 2)), atol=1e-14)
+    np.testing.assert_allclose(fb_hanging.home(), (-0.5 * math.pi, -0.5 * math.pi))

@@ -50,12 +50,12 @@ def test_S_W_Wdot_against_finite_differences(rrr, x):
 
 def test_mass_matrix_at_centre_and_eigenvalue_span(rrr):
     M0 = rrr.task_mass_matrix(rrr.workspace_center())
-    # symmetric arms: M is isotropic at the centre; DESIGN.md says ≈ 0.22 kg, we get 0.2270 kg
+    # symmetric arms: M is isotropic at the centre; the design estimate was ≈ 0.22 kg, we get 0.2270 kg
     np.testing.assert_allclose(M0, 0.22703125 * np.eye(2), atol=1e-12)
     g = np.linspace(-0.04, 0.04, 9)
     ev = np.array([np.linalg.eigvalsh(rrr.task_mass_matrix((x, y))) for x in g for y in g])
     assert np.all(ev > 0)
-    # DESIGN.md: ≈ 0.17–0.30 kg over the ±4 cm square; measured 0.1712–0.3138 kg
+    # design estimate: ≈ 0.17–0.30 kg over the ±4 cm square; measured 0.1712–0.3138 kg
     assert 0.165 < ev.min() < 0.175 and 0.30 < ev.max() < 0.32
 
 
@@ -72,6 +72,13 @@ def test_task_dynamics_structure(rrr, x):
     # kinetic energy from the links themselves (uniform bars, rotors on the proximal joints), with the
     # joint velocities by central differences of the joint positions: an independent route to ½ẊᵀMẊ
     assert 0.5 * v @ M @ v == pytest.approx(_link_kinetic_energy(rrr, x, v), rel=1e-7)
+    assert rrr.kinetic_energy(x, v) == pytest.approx(_link_kinetic_energy(rrr, x, v), rel=1e-7)
+    # the horizontal plane: no gravity torque, as floats and as the array
+    q = rrr.ik(x)
+    assert rrr.gravity_floats(q) == (0.0, 0.0, 0.0)
+    np.testing.assert_array_equal(rrr.gravity(q), np.zeros(3))
+    with pytest.raises(ParameterError):
+        rrr.gravity_floats((0.0, 1.0))
 
 
 def test_joint_space_maps_are_consistent(rrr):
