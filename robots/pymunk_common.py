@@ -347,8 +347,8 @@ class PymunkPlant:
         the torque (clipped to ``±tau_max_Nm`` when ``saturate``) minus the smoothed
         joint friction ``b ω̄ + c tanh(ω̄/ω_s)`` (``ω̄``: the rate extrapolated to the middle
         of the substep) is set on the actuated bodies, and the
-        disturbance force on the end-effector.  Positions and velocities are
-        synchronised before and after (module docstring).  The compiled loop
+        disturbance force on the end-effector.  The state is reported at one instant,
+        positions and velocities alike (module docstring).  The compiled loop
         (:func:`robots.chipmunk_loop.advance`) runs when it can; otherwise the same
         operations on pymunk's public API (:func:`advance_api`).
 
