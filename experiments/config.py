@@ -313,15 +313,22 @@ class IBVSConfig:
 
 @dataclass(frozen=True)
 class CTCConfig:
-    """Joint-space law and gains (``law = "pid"``: joint PID without the model, for comparison)."""
+    """Joint-space law and gains (``law = "pid"``: joint PID without the model, for comparison).
+
+    ``gain_reading``: how the seed's printed gains fill the unset ``kp``, ``kv``:
+    ``"as_printed"`` (Kp, Kv as printed) or ``"swapped"`` (Kp and Kv exchanged).
+    Gains set explicitly are used as given.
+    """
 
     law: str = "ctc"  #: a registered joint-space law (``ctc``, ``pid``, or one of yours)
     kp: float | None = None
     kv: float | None = None
     ki: float | None = None
+    gain_reading: str = "as_printed"
 
     def __post_init__(self) -> None:
         check_law(self.law)
+        check_choice("controller.gain_reading", self.gain_reading, ("as_printed", "swapped"))
         for name in ("kp", "kv"):
             if getattr(self, name) is not None:
                 check_positive(f"controller.{name}", getattr(self, name))

@@ -36,7 +36,7 @@ class ThreeRRR:
     Parameters
     ----------
     params : ThreeRRRParams, optional
-        Geometry, inertia, branches; DESIGN.md §3 defaults.
+        Geometry, inertia, branches; the lab's defaults (:class:`ThreeRRRParams`).
     """
 
     name = "three_rrr"
@@ -50,8 +50,9 @@ class ThreeRRR:
         self._k = td.constants(self.params)
 
     # ------------------------------------------------------------------ kinematics
-    def ik(self, x, q_near=None) -> tuple[np.ndarray, np.ndarray]:
-        """Per-arm inverse kinematics with the branches ``params.branches`` (sign of sin α_i).
+    def ik(self, x, q_near=None) -> np.ndarray:
+        """Inverse kinematics: the active angles ``q`` (3,) [rad] at ``X`` (as :meth:`FiveBar.ik`:
+        the active joints only; :meth:`ik_arms` also gives the passive angles).
 
         Parameters
         ----------
@@ -59,6 +60,23 @@ class ThreeRRR:
             End-effector ``X`` [m].
         q_near : array_like, shape (3,), optional
             Unwrap the active angles to within π of these [rad] (default: [−π, π)).
+
+        Raises
+        ------
+        UnreachablePoint
+            ``X`` is more than 2L from a base.
+        SingularConfiguration
+            An arm is stretched or folded (``|sin α_i|`` < ``singular_tol``).
+        """
+        return self.ik_arms(x, q_near)[0]
+
+    def ik_arms(self, x, q_near=None) -> tuple[np.ndarray, np.ndarray]:
+        """Per-arm inverse kinematics with the branches ``params.branches`` (sign of sin α_i).
+
+        Parameters
+        ----------
+        x, q_near
+            As :meth:`ik`.
 
         Returns
         -------
@@ -69,10 +87,8 @@ class ThreeRRR:
 
         Raises
         ------
-        UnreachablePoint
-            ``X`` is more than 2L from a base.
-        SingularConfiguration
-            An arm is stretched or folded (``|sin α_i|`` < ``singular_tol``).
+        UnreachablePoint, SingularConfiguration
+            As :meth:`ik`.
         """
         xx, yy = _vec("x", x, 2)
         q = np.empty(3)
@@ -135,8 +151,9 @@ class ThreeRRR:
         return [(S[0], S[1]), (S[2], S[3]), (S[4], S[5])]
 
     def gravity_floats(self, q_active) -> tuple[float, float, float]:
-        """:meth:`gravity` as plain floats (horizontal plane: zeros)."""
-        return tuple(self.gravity(q_active).tolist())
+        """:meth:`gravity` as plain floats [N·m] (horizontal plane: zeros; the angles are checked)."""
+        _vec("q_active", q_active, 3)
+        return 0.0, 0.0, 0.0
 
     def W(self, x) -> np.ndarray:
         """``W = ∂q/∂X`` (6, 2), rows ``(q1, q2, q3, α1, α2, α3)`` [1/m]."""
@@ -157,7 +174,7 @@ class ThreeRRR:
 
     def joint_points(self, x) -> np.ndarray:
         """Bases, elbows and X [m], shape (7, 2): ``B1, B2, B3, E1, E2, E3, X``."""
-        q, _ = self.ik(x)
+        q = self.ik(x)
         L = self._k[0]
         B = np.array(self._k[1])
         E = B + L * np.column_stack([np.cos(q), np.sin(q)])
@@ -247,8 +264,7 @@ class ThreeRRR:
 
     def gravity(self, q_active) -> np.ndarray:
         """Zeros (3,) [N·m]: horizontal plane."""
-        _vec("q_active", q_active, 3)
-        return np.zeros(3)
+        return np.array(self.gravity_floats(q_active))
 
     def friction(self, qd_active) -> np.ndarray:
         """Active-joint friction torque ``b ω + c tanh(ω/ω_s)`` [N·m]."""
@@ -261,7 +277,7 @@ class ThreeRRR:
 
     def home(self) -> np.ndarray:
         """Active angles at the workspace centre [rad]."""
-        return self.ik(self.workspace_center())[0]
+        return self.ik(self.workspace_center())
 
     def workspace_map(self, x_m, y_m):
         """Reachability and conditioning of ``S`` on a grid (see :func:`robots.workspace.workspace_map`)."""
@@ -278,5 +294,5 @@ class ThreeRRR:
 
 
 def three_rrr(params: ThreeRRRParams | None = None) -> ThreeRRR:
-    """The 3-RRR model (DESIGN.md §3 defaults unless ``params`` is given)."""
+    """The 3-RRR model (:class:`ThreeRRRParams` defaults unless ``params`` is given)."""
     return ThreeRRR(params)

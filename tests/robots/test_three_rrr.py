@@ -22,7 +22,7 @@ FD_RTOL = 1e-7   # central differences, eps = 1e-6 (see tests/robots/test_five_b
 @settings(max_examples=60, deadline=None)
 @given(coord, coord)
 def test_ik_fk_round_trip(rrr, x, y):
-    q, a = rrr.ik((x, y))
+    q, a = rrr.ik_arms((x, y))
     assert np.all(np.sin(a) > 0)                   # the default branches (+1, +1, +1)
     L = rrr.params.L_m
     for i, (bx, by) in enumerate(rrr.params.bases_W_m):   # X = B_i + L e(q_i) + L e(q_i + α_i)
@@ -37,8 +37,8 @@ def test_ik_fk_round_trip(rrr, x, y):
 @pytest.mark.parametrize("x", [(0.0, 0.0), (0.03, -0.02), (-0.04, 0.035)])
 def test_S_W_Wdot_against_finite_differences(rrr, x):
     x = np.array(x)
-    q, a = rrr.ik(x)
-    qa = lambda xx: np.r_[rrr.ik(xx)[0], rrr.ik(xx)[1]]   # noqa: E731
+    q, a = rrr.ik_arms(x)
+    qa = lambda xx: np.r_[rrr.ik_arms(xx)]   # noqa: E731
     W_fd = fd_jacobian(qa, x)
     np.testing.assert_allclose(rrr.W(x), W_fd, rtol=FD_RTOL, atol=1e-7)
     # eq. (33) with a + sign: S = ∂q_a/∂X row i = e(q_i+α_i)ᵀ/(L sin α_i)
@@ -50,12 +50,12 @@ def test_S_W_Wdot_against_finite_differences(rrr, x):
 
 def test_mass_matrix_at_centre_and_eigenvalue_span(rrr):
     M0 = rrr.task_mass_matrix(rrr.workspace_center())
-    # symmetric arms: M is isotropic at the centre; DESIGN.md says ≈ 0.22 kg, we get 0.2270 kg
+    # symmetric arms: M is isotropic at the centre; the design estimate was ≈ 0.22 kg, we get 0.2270 kg
     np.testing.assert_allclose(M0, 0.22703125 * np.eye(2), atol=1e-12)
     g = np.linspace(-0.04, 0.04, 9)
     ev = np.array([np.linalg.eigvalsh(rrr.task_mass_matrix((x, y))) for x in g for y in g])
     assert np.all(ev > 0)
-    # DESIGN.md: ≈ 0.17–0.30 kg over the ±4 cm square; measured 0.1712–0.3138 kg
+    # design estimate: ≈ 0.17–0.30 kg over the ±4 cm square; measured 0.1712–0.3138 kg
     assert 0.165 < ev.min() < 0.175 and 0.30 < ev.max() < 0.32
 
 
@@ -72,10 +72,17 @@ def test_task_dynamics_structure(rrr, x):
     # kinetic energy from the links themselves (uniform bars, rotors on the proximal joints), with the
     # joint velocities by central differences of the joint positions: an independent route to ½ẊᵀMẊ
     assert 0.5 * v @ M @ v == pytest.approx(_link_kinetic_energy(rrr, x, v), rel=1e-7)
+    assert rrr.kinetic_energy(x, v) == pytest.approx(_link_kinetic_energy(rrr, x, v), rel=1e-7)
+    # the horizontal plane: no gravity torque, as floats and as the array
+    q = rrr.ik(x)
+    assert rrr.gravity_floats(q) == (0.0, 0.0, 0.0)
+    np.testing.assert_array_equal(rrr.gravity(q), np.zeros(3))
+    with pytest.raises(ParameterError):
+        rrr.gravity_floats((0.0, 1.0))
 
 
 def test_joint_space_maps_are_consistent(rrr):
-    q = rrr.ik((0.02, 0.01))[0]
+    q = rrr.ik((0.02, 0.01))
     qd = rrr.actuation_jacobian(q) @ np.array([0.1, -0.05])
     S = rrr.actuation_jacobian(q)
     St_pinv = S @ np.linalg.inv(S.T @ S)
@@ -97,7 +104,7 @@ def test_joint_space_maps_are_consistent(rrr):
 
 
 def test_default_branches_give_an_isotropic_centre(rrr):
-    q, a = rrr.ik(rrr.workspace_center())
+    q, a = rrr.ik_arms(rrr.workspace_center())
     np.testing.assert_allclose(rrr.home(), q)
     S = rrr.S(q, a)
     sv = np.linalg.svd(S, compute_uv=False)
