@@ -202,6 +202,11 @@ class LeadFilter:
             raise ParameterError(f"Y has {len(ys)} channels: expected {len(x)} (the filter's state); "
                                  "reset() the filter to change the number of channels")
         C, D, P, G = self.C, self.D, self.Phi, self.Gamma
+        if len(x) == 2:  # the controller's two image channels, unrolled (the same arithmetic, 4× cheaper)
+            x0, x1 = x
+            y0, y1 = ys
+            self._x = [P * x0 + G * y0, P * x1 + G * y1]
+            return [C * x0 + D * y0, C * x1 + D * y1]
         self._x = [P * xi + G * y for xi, y in zip(x, ys)]
         return [C * xi + D * y for xi, y in zip(x, ys)]
 
@@ -251,6 +256,11 @@ class FirstOrderLag:
         """Return ``y_k`` (list) and advance with the inputs ``us`` (sequence of floats) held for one period."""
         x = list(us) if self._x is None else self._x
         e = self.e
+        if len(x) == 2:  # the image references' two channels, unrolled (the same arithmetic)
+            x0, x1 = x
+            u0, u1 = us
+            self._x = [e * x0 + (1.0 - e) * u0, e * x1 + (1.0 - e) * u1]
+            return x
         self._x = [e * xi + (1.0 - e) * u for xi, u in zip(x, us)]
         return x
 

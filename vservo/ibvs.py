@@ -377,7 +377,7 @@ class IBVSPID:
             if self._restart:  # the first frame, or the first after a gap: at rest, ϑ = 0, no kick
                 self.filter.reset((Y1, Y2))
                 self._restart = False
-            self._vt = tuple(self.filter.step((Y1, Y2)))
+            self._vt = self.filter.step((Y1, Y2))
             self._new_frame = False
 
     def _blind_step(self, t_s: float, ref, rows, q, qd) -> list[float]:

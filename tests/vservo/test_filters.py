@@ -224,3 +224,15 @@ def test_first_order_lag_against_dlsim_fresh_start_and_output():
     assert y[:50] == [3.0] * 50          # at rest at the first input: a constant stays exactly constant
     f.reset()
     assert f.output is None and f.update(np.array([[1.0, 2.0]])).shape == (1, 2)
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_multichannel_steps_equal_single_channel_steps(n):
+    """The unrolled two-channel arithmetic and the general one give the same bits as one channel each."""
+    rng = np.random.default_rng(n)
+    u = rng.normal(size=(100, n))
+    for make in (lambda: LeadFilter(A, 1e-3), lambda: FirstOrderLag(20.0, 1e-3)):
+        multi, singles = make(), [make() for _ in range(n)]
+        for row in u:
+            out = multi.step(row.tolist())
+            assert out == [f.step([v])[0] for f, v in zip(singles, row)]
