@@ -359,6 +359,14 @@ class Simulator:
     def frames_delivered(self) -> int:
         return 0 if self._cam is None else self._cam.n_arrived
 
+    def pause(self) -> tuple:
+        """``(t_s, measurement, last_valid, frames_delivered, q_meas, qd_meas, tau_Nm)`` at the pause in one
+        call (the arrays are the simulator's own: do not modify them; :meth:`state` copies)."""
+        c, cam = self._ctl, self._cam
+        if cam is None:
+            return self.tick * self._h, None, None, 0, c.q_m, c.qd_m, c.tau
+        return self.tick * self._h, cam.last, cam.last_valid, cam.n_arrived, c.q_m, c.qd_m, c.tau
+
     def state(self) -> LoopState:
         """A snapshot of the pause point (arrays are copies)."""
         c = self._ctl

@@ -54,4 +54,6 @@ ENVIRONMENTS = {"Square-v0": "square", "SquareFiveBar-v0": "square-fivebar"}
 for _name, _experiment in ENVIRONMENTS.items():
     for _id in (f"vservo/{_name}", _name):
         if _id not in registry:
-            register(id=_id, entry_point="vservo.envs.env:VServoEnv", kwargs={"experiment": _experiment})
+            # no passive-checker wrapper: one layer less per step (the tests run the full check_env)
+            register(id=_id, entry_point="vservo.envs.env:VServoEnv", kwargs={"experiment": _experiment},
+                     disable_env_checker=True)

@@ -241,8 +241,8 @@ class VServoEnv(gym.Env):
         if err is not None:   # a fault at t = 0: nothing to step
             raise err
         self._done = False
-        obs, e = self._observation()
-        return obs, {"t_s": sim.t_s, "frames": sim.frames_delivered, "events": [], "image_error_px": e}
+        t, obs, e, frames, _ = self._observation()
+        return obs, {"t_s": t, "frames": frames, "events": [], "image_error_px": e}
 
     def step(self, action):
         if self._done:
@@ -258,13 +258,13 @@ class VServoEnv(gym.Env):
         terminated = err is not None
         truncated = not terminated and (sim.finished or sim.tick >= self._N)
         self._done = terminated or truncated
-        obs, e = self._observation()
+        t, obs, e, frames, tau = self._observation()
         penalty = 0.0
-        for t, w in zip(sim.tau_Nm.tolist(), self._inv_tau_max2):
-            penalty += t * t * w
+        for x, w in zip(tau.tolist(), self._inv_tau_max2):
+            penalty += x * x * w
         new = events[n_events:]
-        info = {"t_s": sim.t_s, "frames": sim.frames_delivered - n_frames,
-                "events": [dict(ev) for ev in new] if new else [], "image_error_px": e}
+        info = {"t_s": t, "frames": frames - n_frames, "events": [dict(ev) for ev in new] if new else [],
+                "image_error_px": e}
         if terminated:
             info["error"] = f"{type(err).__name__}: {err}"
         return obs, -e - self.torque_penalty * penalty, terminated, truncated, info
@@ -329,24 +329,23 @@ class VServoEnv(gym.Env):
             raise ParameterError(f"action = {vals} is not allowed: expected finite numbers")
         return vals
 
-    def _observation(self) -> tuple[dict, float]:
-        """The observation at the pause and the image error [px] of the reward."""
-        sim = self._sim
-        t = sim.t_s
-        m, lv = sim.measurement, sim.last_valid
+    def _observation(self) -> tuple:
+        """``(t_s, observation, image error [px] of the reward, frames delivered, held torque)`` at the pause."""
+        t, m, lv, frames, q_m, qd_m, tau = self._sim.pause()
         ref = self.reference.xy(t)
         if lv is None:
             feats, e = np.zeros(2), 0.0
         else:
             feats = lv.uv_px.copy()
             e = math.hypot(ref[0] - feats[0], ref[1] - feats[1])
-        obs = {"features_px": feats, "valid": int(m is not None and m.valid),
-               "age_s": np.array([t if m is None else max(0.0, t - m.t_capture_s)]),
-               "reference_px": np.array(ref), "q_rad": sim.q_meas.copy(), "qd_rad_s": sim.qd_meas.copy()}
-        if self._wants_image and m is not None and m.frame is not None:
-            self._image = m.frame
-        if self.obs_type == "image":
-            cam = self.config.camera
-            obs["image"] = (np.zeros((cam.height_px, cam.width_px), np.uint8) if self._image is None
-                            else self._image.copy())
-        return obs, e
+        obs = {"features_px": feats, "valid": 0 if m is None or not m.valid else 1,
+               "age_s": np.array([t if m is None else t - m.t_capture_s]),
+               "reference_px": np.array(ref), "q_rad": q_m.copy(), "qd_rad_s": qd_m.copy()}
+        if self._wants_image:
+            if m is not None and m.frame is not None:
+                self._image = m.frame
+            if self.obs_type == "image":
+                cam = self.config.camera
+                obs["image"] = (np.zeros((cam.height_px, cam.width_px), np.uint8) if self._image is None
+                                else self._image.copy())
+        return t, obs, e, frames, tau

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 
@@ -22,8 +21,8 @@ class IBVSPIDPolicy:
     """Seed 001's IBVS-PID (:class:`vservo.ibvs.IBVSPID`) as a policy: ``action = policy(obs, info)``.
 
     The law is built with the environment's configuration (``controller.*``
-    gains and options, the camera estimate, the reference) and fed only what
-    the environment returns: a frame reported in ``info["frames"]`` is given
+    gains and options, the camera estimate) and fed only what the
+    environment returns (the reference is ``reference_px``): a frame reported in ``info["frames"]`` is given
     to the law (``features_px`` when ``valid``, capture time ``t − age_s``)
     and the law's torque (``action_type = "torque"``) or Cartesian force
     ``(ux_N, uy_N)`` (``"force"``) is the action.  With ``agent_dt_s =
@@ -50,7 +49,8 @@ class IBVSPIDPolicy:
             raise ParameterError(f"env = {env!r} is not allowed: its experiment's controller is "
                                  f"{type(law).__name__}, not IBVS-PID")
         self.action_type = base.action_type
-        self.law = IBVSPID(law.gains, law.model, law.camera_estimate, copy.deepcopy(law.reference),
+        self._reference = _Observed()   # the law's reference is the observed one
+        self.law = IBVSPID(law.gains, law.model, law.camera_estimate, self._reference,
                            control_dt_s=base.agent_dt_s, frame_period_s=law.frame_period_s,
                            options=dataclasses.replace(law.options, raise_on_lost=False))
         self._iu = law.log_columns.index("ux_N")
@@ -70,8 +70,18 @@ class IBVSPIDPolicy:
         if info["frames"]:
             valid = bool(obs["valid"])
             law.measure(t, Measurement(t - float(obs["age_s"][0]), obs["features_px"] if valid else _NAN2, valid))
+        self._reference.uv = obs["reference_px"].tolist()
         tau = law.step(t, obs["q_rad"], obs["qd_rad_s"])
         if self.action_type == "torque":
             return tau
         v = law.log_values()
         return np.array([v[self._iu], v[self._iu + 1]])
+
+
+class _Observed:
+    """A reference that is what the environment observed (``uv`` [px], set before each law step)."""
+
+    uv = (math.nan, math.nan)
+
+    def xy(self, t_s: float):
+        return self.uv
