@@ -34,7 +34,7 @@ _SPECIAL = {
     "track_fps": ("tracking speed", "frames/s", 1.0),
     "decode_fps": ("decoding speed", "frames/s", 1.0),
     "wall_s": ("wall time", "s", 1.0),
-    "compile_s": ("compilation (not in the real-time factor)", "s", 1.0),
+    "compile_s": ("compilation", "s", 1.0),   # left out of the real-time factor
     "simulated_s": ("simulated", "s", 1.0),
 }
 
