@@ -18,12 +18,20 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["render_grey", "render_plane", "blob_verdict", "track_region", "TRACK_STATUS"]
+__all__ = ["render_grey", "render_plane", "select_blob", "track_region", "TRACK_STATUS", "CRIT_SIZE", "INFO_SIZE"]
 
 #: status codes of :func:`track_region`
-VALID, NO_BLOB, SEVERAL, TOO_SMALL, TOO_LARGE, ROI_BORDER, IMAGE_BORDER, NO_PIXELS = range(8)
-TRACK_STATUS = ("valid", "no blob", "several candidates", "blob too small", "blob too large",
-                "blob touches the ROI border", "blob touches the image border", "no marker pixels")
+VALID, NO_BLOB, AMBIGUOUS, TOO_SMALL, TOO_LARGE, ROI_BORDER, IMAGE_BORDER, NO_PIXELS, NOT_NEAR, NOT_DISC = range(10)
+TRACK_STATUS = ("valid", "no blob", "ambiguous", "blob too small", "blob too large",
+                "blob touches the ROI border", "blob touches the image border", "no marker pixels",
+                "no blob near the predicted position", "blob not disc-shaped")
+#: ``crit`` of :func:`select_blob`: min_area_px, max_area_px, weight_floor, u_pred, v_pred, gate_px,
+#: area_ref_px, max_compactness, area_ratio (the plausible band ``[ref/ratio, ref·ratio]``), ambiguity margin
+CRIT_SIZE = 10
+#: ``info`` of :func:`select_blob`: runner-up u, v [px]; chosen blob's binary centroid u, v [px];
+#: its compactness; its cost; its distance from the prediction [px]; the number of plausible blobs
+INFO_SIZE = 8
+
 
 
 # ----------------------------------------------------------------------------- renderer
@@ -220,45 +228,145 @@ def _join(parent, a, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def blob_verdict(n_cand, a, bx, by, bw, bh, w, h, x0, y0, x1, y1, W, H, roi, reject_border, crit):  # pragma: no cover
-    """The checks of a search (:data:`TRACK_STATUS` index): one candidate, a plausible area
-    ``crit[0] <= a <= crit[1]`` [px²], its box ``(bx, by, bw, bh)`` (in the (w, h) window
-    ``[x0, x1) × [y0, y1)`` of a (W, H) frame) clear of the window's inner border (``roi``)
-    and of the frame's border (``reject_border``)."""
+def select_blob(nc, area, bx0, by0, bx1, by1, sx, sy, sxx, syy, w, h, x0, y0, x1, y1, W, H, roi,
+                reject_border, speck, crit, cand_areas, info):  # pragma: no cover - compiled
+    """Choose the marker among the ``nc`` components (index 1..nc) of a searched window.
+
+    Per component: area ``A`` [px²], bounding box ``bx0..bx1 × by0..by1`` and the coordinate sums
+    ``sx, sy, sxx, syy`` (window pixels).  Components of at most ``speck`` pixels are specks and
+    ignored; the others are candidates.  A candidate's binary centroid ``(ū, v̄)`` and its
+    *compactness*
+
+    .. math::  c = 2\\pi\\,(\\mu_{20} + \\mu_{02}) / A,\\qquad \\mu_{20} = \\overline{x^2} - \\bar x^2
+
+    (1 for a disc, ``(a² + b²)/(2ab)`` for an ellipse of half-axes a, b, 1.5 for two touching discs)
+    decide whether it is *plausible*: ``min_area <= A <= max_area``, ``c <= max_compactness`` and,
+    with a reference area ``A_ref`` [px²], ``A_ref/ratio <= A <= A_ref·ratio`` — except that a
+    candidate touching the image border (a marker partly out of view) is plausible at any
+    smaller area and any shape.  With a prediction ``(u_p, v_p)`` and ``gate_px > 0`` only
+    candidates within ``gate_px`` of it count (``gate_px < 0``: the prediction is a hint, no
+    gate).  Cost of a plausible candidate, lowest wins:
+
+    .. math::  J = (d/g)^2 + 2\\,|\\ln(A/A_\\mathrm{ref})| + 2\\,(c - 1)_+
+              \\quad(\\text{no } A_\\mathrm{ref}:\\ -\\ln A \\text{ instead})
+
+    with ``d`` the distance from the prediction [px] and ``g = |gate_px|`` (no term without a
+    prediction).  Without a hard gate, two plausible candidates whose costs differ by less than
+    the margin are *ambiguous*.  The chosen blob is then checked against the window's inner border
+    (``roi``) and the image border (``reject_border``).
+
+    Returns ``(status, chosen, n_specks, n_candidates)``; ``cand_areas`` receives the candidates'
+    areas (as many as fit) and ``info`` the values listed in :data:`INFO_SIZE`.
+    """
+    min_a, max_a = crit[0], crit[1]
+    up, vp, gate, aref = crit[3], crit[4], crit[5], crit[6]
+    cmax, ratio, margin = crit[7], crit[8], crit[9]
+    has_pred = not math.isnan(up)
+    hard = has_pred and gate > 0.0
+    g = abs(gate) if has_pred else 1.0
+    best, second = 0, 0
+    jb, js = math.inf, math.inf
+    n_cand = 0
+    n_plaus = 0
+    near = 0          # the largest candidate inside the gate (for the reason when none is plausible)
+    for i in range(1, nc + 1):
+        a = area[i]
+        if a <= speck:
+            continue
+        if n_cand < cand_areas.shape[0]:
+            cand_areas[n_cand] = a
+        n_cand += 1
+        ub, vb = sx[i] / a + x0, sy[i] / a + y0
+        d = 0.0
+        if has_pred:
+            d = math.hypot(ub - up, vb - vp)
+            if hard and d > gate:
+                continue
+        if near == 0 or a > area[near]:
+            near = i
+        edge = reject_border and (bx0[i] + x0 == 0 or by0[i] + y0 == 0 or bx1[i] + 1 + x0 == W
+                                  or by1[i] + 1 + y0 == H)
+        mx, my = sx[i] / a, sy[i] / a
+        c = 2.0 * math.pi * ((sxx[i] / a - mx * mx) + (syy[i] / a - my * my)) / a
+        if a > max_a:
+            continue
+        if not edge:
+            if a < min_a or c > cmax:
+                continue
+            if aref > 0.0 and (a < aref / ratio or a > aref * ratio):
+                continue
+        elif aref > 0.0 and a > aref * ratio:
+            continue
+        n_plaus += 1
+        J = (d / g) ** 2 if has_pred else 0.0
+        J += 2.0 * abs(math.log(a / aref)) if aref > 0.0 else -math.log(a)
+        if not edge and c > 1.0:
+            J += 2.0 * (c - 1.0)
+        if J < jb:
+            second, js = best, jb
+            best, jb = i, J
+        elif J < js:
+            second, js = i, J
+    n_specks = nc - n_cand
+    for k in range(INFO_SIZE):
+        info[k] = np.nan
+    info[7] = n_plaus
     if n_cand == 0:
-        return NO_BLOB
-    if n_cand > 1:
-        return SEVERAL
-    if a < crit[0]:
-        return TOO_SMALL
-    if a > crit[1]:
-        return TOO_LARGE
-    if roi and ((bx == 0 and x0 > 0) or (by == 0 and y0 > 0) or (bx + bw == w and x1 < W)
-                or (by + bh == h and y1 < H)):
-        return ROI_BORDER
-    if reject_border and (bx + x0 == 0 or by + y0 == 0 or bx + bw + x0 == W or by + bh + y0 == H):
-        return IMAGE_BORDER
-    return VALID
+        return NO_BLOB, 0, n_specks, n_cand
+    if best == 0:
+        if near == 0:
+            return NOT_NEAR, 0, n_specks, n_cand
+        i = near
+        a = area[i]
+        info[2], info[3] = sx[i] / a + x0, sy[i] / a + y0
+        mx, my = sx[i] / a, sy[i] / a
+        info[4] = 2.0 * math.pi * ((sxx[i] / a - mx * mx) + (syy[i] / a - my * my)) / a
+        if a > max_a or (aref > 0.0 and a > aref * ratio):
+            return TOO_LARGE, i, n_specks, n_cand
+        if a < min_a or (aref > 0.0 and a < aref / ratio):
+            return TOO_SMALL, i, n_specks, n_cand
+        return NOT_DISC, i, n_specks, n_cand
+    i = best
+    a = area[i]
+    info[2], info[3] = sx[i] / a + x0, sy[i] / a + y0
+    mx, my = sx[i] / a, sy[i] / a
+    info[4] = 2.0 * math.pi * ((sxx[i] / a - mx * mx) + (syy[i] / a - my * my)) / a
+    info[5] = jb
+    if has_pred:
+        info[6] = math.hypot(info[2] - up, info[3] - vp)
+    if second != 0:
+        info[0], info[1] = sx[second] / area[second] + x0, sy[second] / area[second] + y0
+        if not hard and js - jb < margin:
+            return AMBIGUOUS, i, n_specks, n_cand
+    if roi and ((bx0[i] == 0 and x0 > 0) or (by0[i] == 0 and y0 > 0) or (bx1[i] + 1 == w and x1 < W)
+                or (by1[i] + 1 == h and y1 < H)):
+        return ROI_BORDER, i, n_specks, n_cand
+    if reject_border and (bx0[i] + x0 == 0 or by0[i] + y0 == 0 or bx1[i] + 1 + x0 == W or by1[i] + 1 + y0 == H):
+        return IMAGE_BORDER, i, n_specks, n_cand
+    return VALID, i, n_specks, n_cand
 
 
 @njit(cache=True, nogil=True)
-def track_region(region, x0, y0, x1, y1, W, H, roi, T, bg, setup, crit, cand_areas):  # pragma: no cover
-    """Threshold, 8-connected components, validity checks and grey-weighted centroid of ``region``.
+def track_region(region, x0, y0, x1, y1, W, H, roi, T, bg, setup, crit, cand_areas, info):  # pragma: no cover
+    """Threshold, 8-connected components, marker selection and grey-weighted centroid of ``region``.
 
     ``region`` (h, w) uint8: the searched window ``[x0, x1) × [y0, y1)`` of a
-    (W, H) frame (already grey, inverted for a dark marker, median-filtered if
-    asked); ``roi``: it is a search window (a blob touching its inner border is
-    refused); ``T``: the threshold (marker is ``I > T``); ``bg``: the
-    background estimate for the automatic weight floor (< 0: estimate it here
-    as the mean of the below-threshold pixels).  ``setup`` int64:
-    ``[reject_border, pad_px, speck_area_px, grey]``; ``crit`` float64:
-    ``[min_area_px, max_area_px, weight_floor]`` (``weight_floor < 0``:
-    automatic, ``(bg + T)/2``).
+    (W, H) frame (already grey, inverted for a dark marker, background-subtracted
+    or median-filtered as asked); ``roi``: it is a search window (a chosen blob
+    touching its inner border is refused); ``T``: the threshold (marker is
+    ``I > T``); ``bg``: the background estimate for the automatic weight floor
+    (< 0: estimate it here as the mean of the below-threshold pixels).
+    ``setup`` int64: ``[reject_border, pad_px, speck_area_px, grey]``;
+    ``crit`` float64 (:data:`CRIT_SIZE`): ``[min_area_px, max_area_px,
+    weight_floor, ...]`` and the selection's prediction, gate and reference
+    (:func:`select_blob`; ``weight_floor < 0``: automatic, ``(bg + T)/2``).
 
     Returns ``(status, u, v, area, n_specks, n_candidates, bg)``: ``status`` an
-    index into :data:`TRACK_STATUS`, ``u, v`` the centroid in frame pixels (NaN
-    unless valid) and ``bg`` the background used; ``cand_areas`` receives the
-    candidates' areas for a "several candidates" message (as many as fit).
+    index into :data:`TRACK_STATUS`, ``u, v`` the grey centroid in frame pixels
+    (NaN unless valid), ``area`` the chosen (or reported) blob's area and ``bg``
+    the background used; ``cand_areas`` and ``info`` as in :func:`select_blob`.
+    The centroid weights ``w = max(I − f, 0)`` cover the chosen blob's bounding box
+    padded by ``pad_px``, other components excluded.
     """
     reject_border, pad, speck, grey = setup[0], setup[1], setup[2], setup[3]
     h, w = region.shape
@@ -302,6 +410,8 @@ def track_region(region, x0, y0, x1, y1, W, H, roi, T, bg, setup, crit, cand_are
     by1 = np.full(nc + 1, -1, np.int64)
     sx = np.zeros(nc + 1, np.float64)
     sy = np.zeros(nc + 1, np.float64)
+    sxx = np.zeros(nc + 1, np.float64)
+    syy = np.zeros(nc + 1, np.float64)
     bg_sum = 0.0
     bg_n = 0
     for y in range(h):
@@ -316,6 +426,8 @@ def track_region(region, x0, y0, x1, y1, W, H, roi, T, bg, setup, crit, cand_are
             area[l] += 1
             sx[l] += x
             sy[l] += y
+            sxx[l] += x * x
+            syy[l] += y * y
             if x < bx0[l]:
                 bx0[l] = x
             if x > bx1[l]:
@@ -324,19 +436,9 @@ def track_region(region, x0, y0, x1, y1, W, H, roi, T, bg, setup, crit, cand_are
                 by0[l] = y
             if y > by1[l]:
                 by1[l] = y
-    chosen = 0
-    n_cand = 0
-    for i in range(1, nc + 1):
-        if area[i] > speck:
-            if n_cand < cand_areas.shape[0]:
-                cand_areas[n_cand] = area[i]
-            n_cand += 1
-            chosen = i
-    n_specks = nc - n_cand
-    i = chosen
-    a = area[i] if n_cand == 1 else 0
-    bx, by, bw, bh = bx0[i], by0[i], bx1[i] - bx0[i] + 1, by1[i] - by0[i] + 1
-    status = blob_verdict(n_cand, a, bx, by, bw, bh, w, h, x0, y0, x1, y1, W, H, roi, reject_border, crit)
+    status, i, n_specks, n_cand = select_blob(nc, area, bx0, by0, bx1, by1, sx, sy, sxx, syy, w, h, x0, y0,
+                                              x1, y1, W, H, roi, reject_border, speck, crit, cand_areas, info)
+    a = area[i] if i > 0 else 0
     if status != VALID:
         return status, nan, nan, a, n_specks, n_cand, bg
     if not grey:
@@ -347,8 +449,9 @@ def track_region(region, x0, y0, x1, y1, W, H, roi, T, bg, setup, crit, cand_are
             bg = bg_sum / bg_n if bg_n else 0.0
         floor = 0.5 * (bg + T)
     f = int(min(max(np.rint(floor), 0.0), 255.0))
+    bx, by = bx0[i], by0[i]
     px0, py0 = max(bx - pad, 0), max(by - pad, 0)
-    px1, py1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+    px1, py1 = min(bx1[i] + 1 + pad, w), min(by1[i] + 1 + pad, h)
     m00 = 0.0
     m10 = 0.0
     m01 = 0.0
@@ -365,3 +468,53 @@ def track_region(region, x0, y0, x1, y1, W, H, roi, T, bg, setup, crit, cand_are
     if m00 <= 0.0:
         return NO_PIXELS, nan, nan, a, n_specks, n_cand, bg
     return VALID, (m10 / m00 + px0) + x0, (m01 / m00 + py0) + y0, a, n_specks, n_cand, bg
+
+
+@njit(cache=True, nogil=True)
+def _median(buf, n):  # pragma: no cover - compiled
+    """Median of ``buf[:n]`` (sorted in place: insertion sort, n is a window's side)."""
+    for i in range(1, n):
+        v = buf[i]
+        j = i - 1
+        while j >= 0 and buf[j] > v:
+            buf[j + 1] = buf[j]
+            j -= 1
+        buf[j + 1] = v
+    return 0.5 * (buf[(n - 1) // 2] + buf[n // 2])
+
+
+@njit(cache=True, nogil=True)
+def subtract_plane_background(region, out, scratch):  # pragma: no cover - compiled
+    """``out = max(region − B, 0)`` (rounded) for the plane ``B(x, y) = b0 + bx·(x − xc) + by·(y − yc)``
+    through the medians of the window's four sides [grey levels].
+
+    The search window around a tracked marker has background on its sides (a marker touching a
+    side is refused anyway), and over a few tens of pixels uneven light is close to a plane:
+    ``bx = (m_right − m_left)/(w − 1)``, ``by = (m_bottom − m_top)/(h − 1)``, ``b0`` the mean of the
+    four medians, ``(xc, yc)`` the window's centre.  A median ignores a glint or a link crossing a
+    side.  ``scratch``: float64 of at least ``max(h, w)`` elements.  Returns ``b0`` (the background
+    at the centre).
+    """
+    h, w = region.shape
+    for x in range(w):
+        scratch[x] = region[0, x]
+    mt = _median(scratch, w)
+    for x in range(w):
+        scratch[x] = region[h - 1, x]
+    mb = _median(scratch, w)
+    for y in range(h):
+        scratch[y] = region[y, 0]
+    ml = _median(scratch, h)
+    for y in range(h):
+        scratch[y] = region[y, w - 1]
+    mr = _median(scratch, h)
+    bx = (mr - ml) / (w - 1) if w > 1 else 0.0
+    by = (mb - mt) / (h - 1) if h > 1 else 0.0
+    b0 = 0.25 * (mt + mb + ml + mr)
+    xc, yc = 0.5 * (w - 1), 0.5 * (h - 1)
+    for y in range(h):
+        row = b0 + by * (y - yc) - bx * xc
+        for x in range(w):
+            d = float(region[y, x]) - (row + bx * x)
+            out[y, x] = 0 if d <= 0.0 else (255 if d >= 255.0 else int(d + 0.5))
+    return b0

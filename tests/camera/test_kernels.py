@@ -2,7 +2,9 @@
 
 ``track_region`` must give the verdicts of the tracker's OpenCV backend
 (threshold, ``cv2.connectedComponentsWithStats``, ``cv2.moments`` on the
-floored grey weights): same status, area, candidate counts and areas, and the
+floored grey weights, the same ``select_blob``): same status, area, candidate
+counts and areas, selection details (for random predictions, gates and
+reference areas), and the
 same centroid and background to 1e-9 px (both sum integer weights exactly; only
 the order of floating-point additions may differ).  ``render_grey`` must match the
 brute-force formula evaluated on every pixel (no pixel missed by its band
@@ -17,19 +19,23 @@ import math
 import numpy as np
 import pytest
 
-from camera.kernels import TRACK_STATUS, VALID, render_grey, track_region
+from camera.kernels import CRIT_SIZE, INFO_SIZE, TRACK_STATUS, VALID, render_grey, subtract_plane_background, track_region
 from camera.tracker import _track_region_opencv
 
 
 # ----------------------------------------------------------------------------- tracker
 def _run(verdict, region, x0, y0, x1, y1, W, H, roi, T, *, speck=2, min_area=4.0, max_area=5000.0, pad=2,
-         reject_border=True, grey=True, floor=None):
+         reject_border=True, grey=True, floor=None, pred=(np.nan, np.nan), gate=np.nan, aref=-1.0):
     setup = np.array([reject_border, pad, speck, grey], np.int64)
-    crit = np.array([min_area, max_area, -1.0 if floor is None else floor])
+    crit = np.array([min_area, max_area, -1.0 if floor is None else floor, pred[0], pred[1], gate, aref, 1.4, 2.0,
+                     0.3])
+    assert crit.size == CRIT_SIZE
     cand = np.zeros(8, np.int64)
+    info = np.zeros(INFO_SIZE)
     status, u, v, area, n_specks, n_cand, bg = verdict(region, x0, y0, x1, y1, W, H, roi, T, -1.0, setup, crit,
-                                                       cand)
-    return TRACK_STATUS[status], u, v, area, n_specks, n_cand, bg, sorted(cand[:min(n_cand, 8)].tolist())
+                                                       cand, info)
+    return (TRACK_STATUS[status], u, v, area, n_specks, n_cand, bg, sorted(cand[:min(n_cand, 8)].tolist()),
+            info.copy())
 
 
 def _scene(rng, size=48):
@@ -60,26 +66,74 @@ def test_track_region_matches_the_opencv_backend(grey):
         region = frame[y0:y1, x0:x1]
         kw = dict(grey=grey, floor=None if rng.random() < 0.7 else float(rng.integers(20, 120)),
                   speck=int(rng.integers(0, 4)), T=int(rng.integers(60, 200)))
+        mode = rng.integers(0, 3)                    # acquisition, hard gate, hint
+        if mode:
+            kw["pred"] = tuple(rng.uniform(0, W, 2))
+            kw["gate"] = float(rng.uniform(3, 30)) * (1 if mode == 1 else -1)
+        if rng.random() < 0.5:
+            kw["aref"] = float(rng.uniform(5, 150))
         want = _run(_track_region_opencv, region, x0, y0, x1, y1, W, H, roi, **kw)
         got = _run(track_region, region, x0, y0, x1, y1, W, H, roi, **kw)
         assert got[0] == want[0] and got[3:6] == want[3:6] and got[7] == want[7], (got, want)
+        np.testing.assert_allclose(got[8], want[8], rtol=0, atol=1e-9)   # runner-up, chosen, costs
         if got[0] == "valid":
             assert abs(got[1] - want[1]) <= 1e-9 and abs(got[2] - want[2]) <= 1e-9, (got, want)
             assert got[6] == pytest.approx(want[6], abs=1e-9)            # the background estimate
         seen.add(got[0])
     # the random scenes reach every verdict that does not need special settings
-    assert {"valid", "no blob", "several candidates", "blob too small", "blob touches the ROI border",
-            "blob touches the image border"} <= seen
+    assert {"valid", "no blob", "ambiguous", "blob too small", "blob touches the ROI border",
+            "blob touches the image border", "no blob near the predicted position"} <= seen
 
 
 def test_track_region_reports_the_background_it_estimated():
     frame = np.full((20, 20), 30, np.uint8)
     frame[8:12, 8:12] = 200
-    setup, crit, cand = np.array([1, 2, 2, 1], np.int64), np.array([4.0, 5000.0, -1.0]), np.empty(4, np.int64)
-    status, u, v, area, _, _, bg = track_region(frame, 0, 0, 20, 20, 20, 20, False, 128, -1.0, setup, crit, cand)
+    setup, cand, info = np.array([1, 2, 2, 1], np.int64), np.empty(4, np.int64), np.empty(INFO_SIZE)
+    crit = np.array([4.0, 5000.0, -1.0, np.nan, np.nan, np.nan, -1.0, 1.4, 2.0, 0.3])
+    status, u, v, area, _, _, bg = track_region(frame, 0, 0, 20, 20, 20, 20, False, 128, -1.0, setup, crit, cand,
+                                                info)
     assert (status, u, v, area, bg) == (VALID, 9.5, 9.5, 16, 30.0)
     # a given background is used and passed through
-    assert track_region(frame, 0, 0, 20, 20, 20, 20, False, 128, 50.0, setup, crit, cand)[6] == 50.0
+    assert track_region(frame, 0, 0, 20, 20, 20, 20, False, 128, 50.0, setup, crit, cand, info)[6] == 50.0
+
+
+def test_the_background_floor_moves_an_asymmetric_blob():
+    # issue 18: a symmetric disc hides a wrong floor (every floor gives its centre); an L-shaped blob of
+    # two grey levels does not: with floor f the weights are (I − f) and the centroid is their mean
+    frame = np.full((20, 20), 30, np.uint8)
+    frame[8:12, 8:12] = 200
+    frame[8:12, 12:14] = 150
+    setup, cand, info = np.array([1, 0, 2, 1], np.int64), np.empty(4, np.int64), np.empty(INFO_SIZE)
+    crit = np.array([4.0, 5000.0, -1.0, np.nan, np.nan, np.nan, -1.0, 3.0, 2.0, 0.3])
+    yy, xx = np.mgrid[:20, :20]
+    for bg in (-1.0, 30.0, 70.0):
+        out = track_region(frame, 0, 0, 20, 20, 20, 20, False, 128, bg, setup, crit, cand, info)
+        f = round(0.5 * ((30.0 if bg < 0 else bg) + 128))
+        w = np.clip(frame.astype(float) - f, 0, None) * (frame > 128)
+        want = ((w * xx).sum() / w.sum(), (w * yy).sum() / w.sum())
+        assert out[0] == VALID and out[1:3] == pytest.approx(want, abs=1e-12)
+        assert out[6] == (30.0 if bg < 0 else bg)
+
+
+def test_plane_background_is_exact_on_a_plane_and_ignores_a_glint_on_a_side():
+    yy, xx = np.mgrid[:33, :29]
+    plane = 40.0 + 1.5 * xx + 0.75 * yy                        # a gradient of 1.5 and 0.75 levels/px
+    img = np.rint(plane).astype(np.uint8)
+    img[0, 3:6] = 255                                           # a glint on the top side
+    img[14:19, 12:17] = np.rint(plane[14:19, 12:17] + 150).astype(np.uint8)
+    out, scratch = np.empty_like(img), np.empty(40)
+    b0 = subtract_plane_background(img, out, scratch)
+    # the 3 glint pixels move the top side's median by 1.5 positions along its 1.5 levels/px slope
+    assert b0 == pytest.approx(40.0 + 1.5 * 14 + 0.75 * 16, abs=0.25 * 1.5 * 1.5 + 1e-9)
+    clean = np.rint(plane).astype(np.uint8)
+    assert subtract_plane_background(clean, out, scratch) == pytest.approx(73.0, abs=1e-9)
+    assert out.max() <= 1
+    b0 = subtract_plane_background(img, out, scratch)
+    inner = np.ones(img.shape, bool)
+    inner[0] = False
+    inner[14:19, 12:17] = False
+    assert out[inner].max() <= 3                                # the plane removed (the glint's tilt: <= 3)
+    assert np.all(np.abs(out[14:19, 12:17].astype(int) - 150) <= 1)
 
 
 # ----------------------------------------------------------------------------- renderer oracle

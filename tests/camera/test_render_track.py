@@ -22,6 +22,7 @@ def _errors(style: RenderStyle, params: TrackerParams | None = None, n: int = 30
     errs = []
     for _ in range(n):
         p = rng.uniform(-0.015, 0.015, 2)                       # ±27 px around the centre
+        tr.reset()            # independent positions: each frame is an acquisition (a jump is not followed)
         res = tr.track(ren.render(p[None], **render_kw))
         assert res.valid, res.reason
         errs.append(res.uv_px - CAM.project(p))
@@ -68,6 +69,7 @@ def test_motion_blur_centroid_is_the_mean_of_the_samples():
         v = rng.uniform(-1.0, 1.0, 2)                            # up to ~1.4 m/s
         P = p0 + np.linspace(0.0, 2e-3, 5)[:, None] * v          # 2 ms exposure, 5 samples
         frame = ren.render(P)
+        tr.reset()                                               # independent positions
         res = tr.track(frame)
         assert res.valid, res.reason
         truth = CAM.project(P).mean(axis=0)
@@ -88,6 +90,7 @@ def test_links_and_target_do_not_disturb_the_tracker():
         target = CAM.project(p + rng.uniform(-0.004, 0.004, 2))   # target a few px away
         frame = ren.render(p[None], links_W=links, target_px=target)
         assert (frame == style.links).any()                      # the links were drawn
+        tr.reset()                                               # independent positions
         res = tr.track(frame)
         assert res.valid, res.reason
         errs.append(res.uv_px - CAM.project(p))
@@ -99,9 +102,12 @@ def test_dark_marker_on_bright_background():
                         target=200, noise_sigma=2.0)
     e = _errors(style, TrackerParams(polarity="dark"), n=150)
     assert _rms(e) <= 0.05
-    # the default (bright) tracker sees the whole background as one huge blob
+    # the default (bright) tracker finds nothing brighter than the local background; with a fixed
+    # threshold it sees the whole background as one huge blob
     ren = Renderer(CAM, style)
     res = Tracker().track(ren.render(np.zeros((1, 2))))
+    assert not res.valid and res.reason.startswith("no blob")
+    res = Tracker(TrackerParams(threshold_mode="fixed")).track(ren.render(np.zeros((1, 2))))
     assert not res.valid and res.reason.startswith(("blob too large", "blob touches"))
 
 

@@ -37,6 +37,7 @@ def test_rendered_matches_ground_truth_mode():
     rng = np.random.default_rng(2)
     for k in range(50):
         p = rng.uniform(-0.02, 0.02, (1, 2))
+        a.tracker.reset()     # independent positions: an acquisition each frame (a jump is not followed)
         ma, mb = a.capture(k * 4e-3, p), b.capture(k * 4e-3, p)
         assert ma.valid and mb.valid
         np.testing.assert_allclose(mb.uv_px, CAM.project(p[0]), atol=1e-12)   # exact projection

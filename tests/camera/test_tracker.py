@@ -34,22 +34,81 @@ def test_valid_frame():
     assert isinstance(m, Measurement) and m.valid and m.t_capture_s == 1.25
 
 
-@pytest.mark.parametrize("frame_fn, reason", [
-    (lambda: _frame([]), "no blob"),
-    (lambda: _frame([(30.0, 30.0), (90.0, 80.0)]), "several candidates"),
-    (lambda: _frame([(60.0, 60.0)], radius_px=2.0), "blob too small"),
-    (lambda: _frame([(60.0, 60.0)], radius_px=30.0), "blob too large"),
-    (lambda: _frame([(1.0, 60.0)]), "blob touches the image border"),
+@pytest.mark.parametrize("frame_fn, reason, mode", [
+    (lambda: _frame([]), "no blob", "local"),
+    # issue 12: two blobs far from the prediction are no jump target (this used to be "several candidates")
+    (lambda: _frame([(30.0, 30.0), (90.0, 80.0)]), "no blob near the predicted position", "local"),
+    (lambda: _frame([(60.0, 60.0)], radius_px=1.5), "blob too small", "local"),
+    # (the local background takes a large disc for background: a fixed threshold sees it whole)
+    (lambda: _frame([(60.0, 60.0)], radius_px=30.0), "blob too large", "fixed"),
+    (lambda: _frame([(55.5, 60.0), (64.5, 60.0)]), "blob not disc-shaped", "local"),     # two discs touching
 ])
-def test_invalid_frames_are_reported_never_filled_in(frame_fn, reason):
-    tr = Tracker(TrackerParams(min_area_px=20.0, max_area_px=1000.0))
+def test_invalid_frames_are_reported_never_filled_in(frame_fn, reason, mode):
+    tr = Tracker(TrackerParams(min_area_px=20.0, max_area_px=1000.0, area_ratio=10.0, threshold_mode=mode))
     ok = tr.track(_frame([(60.0, 60.0)]))
     assert ok.valid
-    res = tr.track(frame_fn())
+    for k in range(tr.params.coast_frames + 1):
+        res = tr.track(frame_fn())
+        assert not res.valid
+        assert res.reason.startswith(reason), res.reason
+        assert np.isnan(res.uv_px).all()                         # not the previous position
+        # the prediction coasts for coast_frames frames, then the track is dropped
+        assert (tr.last_uv_px is None) == (k == tr.params.coast_frames)
+
+
+def test_a_marker_touching_the_image_border_is_invalid_also_at_acquisition():
+    res = Tracker().track(_frame([(1.0, 60.0), (80.0, 80.0)], radius_px=R_PX))
+    assert res.valid and np.linalg.norm(res.uv_px - (80.0, 80.0)) < 0.05   # a whole disc beats a cut one
+    tr = Tracker(TrackerParams(marker_radius_px=R_PX))
+    res = tr.track(_frame([(1.0, 60.0)]))
+    assert not res.valid and res.reason.startswith("blob touches the image border"), res.reason
+    res = tr.track(_frame([(1.0, 60.0), (90.0, 20.0)], radius_px=1.0))   # a glint elsewhere does not take over
     assert not res.valid
-    assert res.reason.startswith(reason), res.reason
-    assert np.isnan(res.uv_px).all()                             # not the previous position
-    assert tr.last_uv_px is None                                 # lost: the next search is full-frame
+
+
+def test_two_equally_plausible_blobs_at_acquisition_are_ambiguous_with_both_positions():
+    res = Tracker().track(_frame([(30.0, 30.0), (90.0, 80.0)]))
+    assert not res.valid and res.reason.startswith("ambiguous")
+    assert "(30.0, 30.0)" in res.reason and "(90.0, 80.0)" in res.reason
+    tr = Tracker(TrackerParams(init_px=(88.0, 79.0)))              # the user names the start
+    res = tr.track(_frame([(30.0, 30.0), (90.0, 80.0)]))
+    assert res.valid and np.linalg.norm(res.uv_px - (90.0, 80.0)) < 0.05
+    res = tr.track(_frame([(30.5, 30.0), (90.5, 80.0)]))           # then the track follows that one
+    assert res.valid and np.linalg.norm(res.uv_px - (90.5, 80.0)) < 0.05
+
+
+def test_a_glint_never_invalidates_the_marker_and_is_never_chosen():
+    frame = _frame([(40.3, 70.8)])
+    frame[10:13, 100:103] = 255                                    # a 3×3 glint
+    tr = Tracker()
+    for _ in range(3):
+        res = tr.track(frame)
+        assert res.valid and np.linalg.norm(res.uv_px - (40.3, 70.8)) < 0.05
+    lost = _frame([])
+    lost[10:13, 100:103] = 255                                     # the marker gone: the glint is not it
+    for _ in range(10):
+        assert not tr.track(lost).valid
+
+
+def test_roi_extent_and_the_reported_threshold():
+    # issue 18: the search window is (2h + 1)² around the prediction, h = max(roi_half_px, 3 r): a marker
+    # whose blob reaches the window's edge is searched in full, one just inside is found in the window
+    tr = Tracker(TrackerParams(roi_half_px=16, threshold_mode="fixed", threshold=100))
+    first = tr.track(_frame([(60.0, 60.0)]))
+    assert first.valid and first.threshold == 100.0                # fixed mode reports its threshold
+    assert Tracker(TrackerParams(threshold_mode="fixed", threshold=100, polarity="dark")).track(
+        255 - _frame([(60.0, 60.0)])).threshold == 100.0
+    # the window of the prediction 60 ± 16 ends at column 76
+    # (threshold 100 on 16 + 224·c: c > 0.375, i.e. pixels closer than r + ½ − 0.375 to the centre)
+    inside = tr.track(_frame([(72.0, 60.0)]))
+    assert inside.valid and inside.search == "full"                # touches the window's edge column 76
+    tr2 = Tracker(TrackerParams(roi_half_px=16, threshold_mode="fixed", threshold=100))
+    assert tr2.track(_frame([(60.0, 60.0)])).valid
+    res = tr2.track(_frame([(71.0, 60.0)]))                        # reaches column 75: inside
+    assert res.valid and res.search == "roi"
+    # local mode reports the background level at the blob plus the offset
+    res = Tracker().track(_frame([(60.0, 60.0)]))
+    assert res.threshold == 16.0 + TrackerParams().local_offset
 
 
 def test_roi_follows_a_moving_marker():
@@ -74,13 +133,19 @@ def test_roi_excludes_a_distractor_outside_it():
 
 
 def test_reacquisition_after_a_jump_and_after_loss():
-    tr = Tracker(TrackerParams(roi_half_px=10))
+    # issue 12 changed this: a jump out of the gate is not followed at once (it could be another blob);
+    # the prediction coasts for coast_frames frames, then the frame is searched afresh
+    tr = Tracker(TrackerParams(roi_half_px=10, coast_frames=3))
     assert tr.track(_frame([(30.0, 30.0)])).valid
-    res = tr.track(_frame([(100.2, 90.7)]))                    # jumped out of the ROI
+    for _ in range(3 + 1):
+        res = tr.track(_frame([(100.2, 90.7)]))                 # jumped out of the gate
+        assert not res.valid and res.reason.startswith("no blob near the predicted position")
+    res = tr.track(_frame([(100.2, 90.7)]))
     assert res.valid and res.search == "full"
     assert np.linalg.norm(res.uv_px - (100.2, 90.7)) < 0.05
-    lost = tr.track(_frame([]))                                # occluded
-    assert not lost.valid and lost.reason.startswith("no blob")
+    for _ in range(3 + 1):
+        lost = tr.track(_frame([]))                            # occluded
+        assert not lost.valid and lost.reason.startswith("no blob")
     back = tr.track(_frame([(50.6, 20.1)]))
     assert back.valid and back.search == "full"
     assert np.linalg.norm(back.uv_px - (50.6, 20.1)) < 0.05
@@ -89,11 +154,11 @@ def test_reacquisition_after_a_jump_and_after_loss():
 
 
 def test_blob_cut_by_the_roi_is_searched_in_full():
-    tr = Tracker(TrackerParams(roi_half_px=6))
+    tr = Tracker(TrackerParams(roi_half_px=6))                   # the window grows to 3 r = 14 px
     assert tr.track(_frame([(60.0, 60.0)])).valid
-    res = tr.track(_frame([(65.5, 60.0)]))                     # disc crosses the ROI border
+    res = tr.track(_frame([(71.5, 60.0)]))                     # disc crosses the window's border
     assert res.valid and res.search == "full"
-    assert np.linalg.norm(res.uv_px - (65.5, 60.0)) < 0.05
+    assert np.linalg.norm(res.uv_px - (71.5, 60.0)) < 0.05
 
 
 def test_specks_are_ignored_but_counted():
@@ -106,8 +171,10 @@ def test_specks_are_ignored_but_counted():
     empty[10, 10] = 255
     res = Tracker().track(empty)
     assert not res.valid and "1 specks" in res.reason
+    # issue 12: with no specks ignored the single pixels are candidates, but too small to be the marker
     strict = Tracker(TrackerParams(speck_area_px=0)).track(frame)
-    assert not strict.valid and strict.reason.startswith("several candidates")
+    assert strict.valid and np.linalg.norm(strict.uv_px - (60.0, 60.0)) < 0.05
+    assert Tracker(TrackerParams(speck_area_px=0)).track(empty).reason.startswith("blob too small")
 
 
 def test_border_blob_allowed_when_asked():
@@ -141,24 +208,27 @@ def test_an_empty_frame_is_refused_with_its_shape():
 
 
 def test_median_prefilter_sees_through_salt_and_pepper():
-    # 5 % of the pixels at 0/255: the plain tracker finds "several candidates"; a 3×3 median recovers
-    # the marker. Measured over 200 frames: 0.091 px RMS (the salt left inside the marker's window after
-    # the median), against 0.011 px for the median on clean frames; bound 0.15 px over these 40
+    # 5 % of the pixels at 0/255: the plain tracker still selects the marker (issue 12; it used to find
+    # "several candidates") but salt stuck to it biases it (measured 0.146 px RMS, 0.32 px max over these
+    # 40); a 3×3 median removes most: measured 0.091 px RMS over 200 frames (the salt left inside the
+    # marker's window after the median), against 0.011 px for the median on clean frames; bound 0.15 px
     from camera import PinholeCamera
     cam = PinholeCamera.looking_down((0.0, 0.0), height_m=0.5, scale_px_per_m=1800.0)
     rng = np.random.default_rng(1)
     r = Renderer(cam, RenderStyle(salt_pepper=0.05))
     r.reset(rng)
     plain, med = Tracker(), Tracker(TrackerParams(median_px=3))
-    errs, plain_invalid = [], 0
+    errs, plain_errs = [], []
     for _ in range(40):
         uv = 64.0 + rng.uniform(-20, 20, 2)
         frame = r.render_px(uv[None, :], 4.5)
         plain.reset()
-        plain_invalid += not plain.track(frame).valid
+        a = plain.track(frame)
+        assert a.valid, a.reason
+        plain_errs.append(np.hypot(*(a.uv_px - uv)))
         med.reset()
         res = med.track(frame)
         assert res.valid, res.reason
         errs.append(np.hypot(*(res.uv_px - uv)))
-    assert plain_invalid > 20
     assert np.sqrt(np.mean(np.square(errs))) < 0.15
+    assert np.sqrt(np.mean(np.square(errs))) < np.sqrt(np.mean(np.square(plain_errs)))
