@@ -120,7 +120,8 @@ class TrackerParams:
         Local mode: side of the opening's square [px] (odd); 0 = automatic,
         ``2·ceil(1.5·r) + 3`` for the expected radius ``r``.
     min_area_px, max_area_px : float
-        Plausible blob area [px²].
+        Plausible blob area [px²] (16 px²: a 3×3 glint is never a marker; a marker of radius below
+        2.3 px is too small for sub-pixel accuracy anyway).
     speck_area_px : int
         Components of at most this many pixels are ignored (0: none ignored).
     roi_half_px : int
@@ -170,7 +171,7 @@ class TrackerParams:
     otsu_min: int = 64
     local_offset: int = 56
     background_px: int = 0
-    min_area_px: float = 4.0
+    min_area_px: float = 16.0
     max_area_px: float = 5000.0
     speck_area_px: int = 2
     roi_half_px: int = 16
@@ -343,7 +344,7 @@ class Tracker:
             crit[3], crit[4], crit[5] = pu, pv, 2.0 * p.gate_px
         elif self._hint is not None:               # after a loss: the last position as a hint, no gate
             pu, pv = self._hint
-            crit[3], crit[4], crit[5] = pu, pv, -0.25 * max(W, H)
+            crit[3], crit[4], crit[5] = pu, pv, -p.gate_px
         else:
             pu = pv = math.nan
             crit[3] = crit[4] = crit[5] = math.nan

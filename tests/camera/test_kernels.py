@@ -123,8 +123,9 @@ def test_plane_background_is_exact_on_a_plane_and_ignores_a_glint_on_a_side():
     img[14:19, 12:17] = np.rint(plane[14:19, 12:17] + 150).astype(np.uint8)
     out, scratch = np.empty_like(img), np.empty(40)
     b0 = subtract_plane_background(img, out, scratch)
-    # the 3 glint pixels move the top side's median by 1.5 positions along its 1.5 levels/px slope
-    assert b0 == pytest.approx(40.0 + 1.5 * 14 + 0.75 * 16, abs=0.25 * 1.5 * 1.5 + 1e-9)
+    # the 3 glint pixels (replacing the side's low values) move the top side's median by up to 3
+    # positions along its 1.5 levels/px slope; b0 is the mean of 4 medians (and rounding: 0.2)
+    assert b0 == pytest.approx(40.0 + 1.5 * 14 + 0.75 * 16, abs=0.25 * 1.5 * 3 + 0.2)
     clean = np.rint(plane).astype(np.uint8)
     assert subtract_plane_background(clean, out, scratch) == pytest.approx(73.0, abs=1e-9)
     assert out.max() <= 1
@@ -133,7 +134,7 @@ def test_plane_background_is_exact_on_a_plane_and_ignores_a_glint_on_a_side():
     inner[0] = False
     inner[14:19, 12:17] = False
     assert out[inner].max() <= 3                                # the plane removed (the glint's tilt: <= 3)
-    assert np.all(np.abs(out[14:19, 12:17].astype(int) - 150) <= 1)
+    assert np.all(np.abs(out[14:19, 12:17].astype(int) - 150) <= 3)  # likewise
 
 
 # ----------------------------------------------------------------------------- renderer oracle
@@ -241,4 +242,6 @@ def test_the_two_tracker_backends_agree_on_a_rendered_sequence(params):
         np.testing.assert_allclose(ra.uv_px, rb.uv_px, rtol=0, atol=1e-9)
         n_valid += ra.valid
         searches.add(ra.search)
-    assert n_valid >= 140 and searches == {"roi", "full"}
+    # each of the 3 jumps costs coast_frames + 1 = 6 invalid frames (issue 12: a jump out of the gate is
+    # not followed at once); the rest are valid
+    assert n_valid >= 150 - 3 * 6 - 2 and searches == {"roi", "full"}
