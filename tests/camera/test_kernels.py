@@ -19,7 +19,15 @@ import math
 import numpy as np
 import pytest
 
-from camera.kernels import CRIT_SIZE, INFO_SIZE, TRACK_STATUS, VALID, render_grey, subtract_plane_background, track_region
+from camera.kernels import (
+    CRIT_SIZE,
+    INFO_SIZE,
+    TRACK_STATUS,
+    VALID,
+    render_grey,
+    subtract_plane_background,
+    track_region,
+)
 from camera.tracker import _track_region_opencv
 
 
