@@ -4,8 +4,12 @@
 :func:`camera.sources.open_source`, :func:`track_source` and
 :func:`write_features_csv`.  ``features.csv`` starts with the columns
 ``frame,t_s,u_px,v_px,valid`` (u right, v down, OpenCV pixel centres; valid
-0/1; u, v are ``nan`` when invalid), then ``reason`` and, when the source
-has a sidecar, ``u_true_px,v_true_px``.
+0/1; u, v are ``nan`` when invalid), then ``reason``, with lens intrinsics
+``u_undist_px,v_undist_px`` (:func:`camera.lens.undistort_px`) and, when the
+source has a sidecar, ``u_true_px,v_true_px``.
+
+When most frames are invalid (more than half), the summary's ``warnings``
+name the dominant reason and the option to try (:func:`invalid_hint`).
 """
 
 from __future__ import annotations
@@ -23,9 +27,43 @@ from camera.tracker import Tracker
 from vsbase.errors import ParameterError
 
 __all__ = ["FeatureTable", "track_source", "write_features_csv", "read_features_csv",
-           "FEATURE_COLUMNS"]
+           "FEATURE_COLUMNS", "invalid_hint", "dominant_reason_warning", "undistort_table"]
 
 FEATURE_COLUMNS = ("frame", "t_s", "u_px", "v_px", "valid")
+
+#: reason (its start) → what to try
+_HINTS = (
+    ("blob too large", "a dark marker? `--set tracker.polarity=dark`; or a larger marker: raise "
+                       "`--set tracker.max_area_px=...`"),
+    ("no blob near the predicted position", "the marker moves faster than the gate: raise "
+                                            "`--set tracker.gate_px=...`"),
+    ("no blob", "nothing stands out from the local background by tracker.local_offset grey levels: a dark "
+                "marker? `--set tracker.polarity=dark`; a faint one? lower `--set tracker.local_offset=...`"),
+    ("ambiguous", "two blobs look alike: give the marker's start `--set tracker.init_px=[u,v]`"),
+    ("blob too small", "a small marker? lower `--set tracker.min_area_px=...`"),
+    ("blob not disc-shaped", "an elongated or blurred marker? raise `--set tracker.max_compactness=...`"),
+    ("blob touches the image border", "the marker is out of view in these frames (nothing to change if so)"),
+    ("no marker pixels", "set `--set tracker.weight_floor=...` below the marker's grey level"),
+)
+
+
+def invalid_hint(reason: str) -> str:
+    """The option to try for an invalid frame's ``reason`` ("" when none)."""
+    for start, hint in _HINTS:
+        if reason.startswith(start):
+            return hint
+    return ""
+
+
+def dominant_reason_warning(counts: dict[str, int], n_frames: int) -> str | None:
+    """A warning when more than half of ``n_frames`` are invalid: the dominant reason and its hint."""
+    invalid = sum(counts.values())
+    if n_frames == 0 or invalid * 2 <= n_frames:
+        return None
+    reason, k = max(counts.items(), key=lambda kv: kv[1])
+    hint = invalid_hint(reason)
+    return (f"{invalid} of {n_frames} frames ({100.0 * invalid / n_frames:.0f} %) are invalid, most of them "
+            f"({k}) with \"{reason}\"" + (f" — {hint}" if hint else ""))
 
 
 @dataclass
@@ -41,6 +79,8 @@ class FeatureTable:
     reason : list of str (n,)
     u_true_px, v_true_px : float (n,) or None
         Ground truth from the source's sidecar, when present.
+    u_undist_px, v_undist_px : float (n,) or None
+        Undistorted coordinates [px] when lens intrinsics were given.
     summary : dict
         ``frames``, ``valid``, ``invalid``, ``decode_s``, ``track_s``,
         ``decode_fps``, ``track_fps`` (frames per second of each stage),
@@ -57,6 +97,8 @@ class FeatureTable:
     reason: list[str]
     u_true_px: np.ndarray | None = None
     v_true_px: np.ndarray | None = None
+    u_undist_px: np.ndarray | None = None
+    v_undist_px: np.ndarray | None = None
     summary: dict = field(default_factory=dict)
 
     def __len__(self) -> int:
@@ -134,6 +176,9 @@ def track_source(source: FrameSource, tracker: Tracker | None = None, *,
         "reasons": counts,
         "warnings": list(getattr(source, "warnings", [])),
     }
+    warning = dominant_reason_warning(counts, n)
+    if warning:
+        summary["warnings"].append(warning)
     if table.u_true_px is not None:
         e = table.errors_px()[table.valid]
         e = e[np.isfinite(e)]
@@ -143,19 +188,32 @@ def track_source(source: FrameSource, tracker: Tracker | None = None, *,
     return table
 
 
+def undistort_table(table: FeatureTable, K, dist) -> FeatureTable:
+    """Fill ``table.u_undist_px, v_undist_px`` from the lens intrinsics (``cv2.undistortPoints``)."""
+    from camera.lens import lens_arrays, undistort_px
+    k, d = lens_arrays(K, dist)
+    uv = undistort_px(table.uv_px, k, d)
+    table.u_undist_px, table.v_undist_px = uv[:, 0], uv[:, 1]
+    return table
+
+
 def write_features_csv(path: str | Path, table: FeatureTable) -> Path:
-    """Write ``table`` as CSV: ``frame,t_s,u_px,v_px,valid,reason[,u_true_px,v_true_px]``."""
+    """Write ``table`` as CSV: ``frame,t_s,u_px,v_px,valid,reason[,u_undist_px,v_undist_px][,u_true_px,v_true_px]``."""
     p = Path(path)
     if not p.parent.is_dir():
         raise ParameterError(f"path = {str(p)!r} is not allowed: the directory {str(p.parent)!r} "
                              "does not exist")
     truth = table.u_true_px is not None
+    und = table.u_undist_px is not None
     with p.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(FEATURE_COLUMNS + ("reason",) + (("u_true_px", "v_true_px") if truth else ()))
+        w.writerow(FEATURE_COLUMNS + ("reason",) + (("u_undist_px", "v_undist_px") if und else ())
+                   + (("u_true_px", "v_true_px") if truth else ()))
         for k in range(len(table)):
             row = [int(table.frame[k]), f"{table.t_s[k]:.9g}", f"{table.u_px[k]:.6f}",
                    f"{table.v_px[k]:.6f}", int(bool(table.valid[k])), table.reason[k]]
+            if und:
+                row += [f"{table.u_undist_px[k]:.6f}", f"{table.v_undist_px[k]:.6f}"]
             if truth:
                 row += [f"{table.u_true_px[k]:.6f}", f"{table.v_true_px[k]:.6f}"]
             w.writerow(row)
@@ -179,8 +237,11 @@ def read_features_csv(path: str | Path) -> FeatureTable:
             raise ParameterError(f"{p}: column {name!r} holds a value that is not a number ({exc})") from None
 
     truth = bool(rows) and "u_true_px" in rows[0]
+    und = bool(rows) and "u_undist_px" in rows[0]
     return FeatureTable(frame=col("frame", int).astype(np.int64), t_s=col("t_s"), u_px=col("u_px"),
                         v_px=col("v_px"), valid=col("valid", int).astype(bool),
                         reason=[r.get("reason", "") for r in rows],
                         u_true_px=col("u_true_px") if truth else None,
-                        v_true_px=col("v_true_px") if truth else None)
+                        v_true_px=col("v_true_px") if truth else None,
+                        u_undist_px=col("u_undist_px") if und else None,
+                        v_undist_px=col("v_undist_px") if und else None)

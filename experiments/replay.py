@@ -10,6 +10,13 @@ its control rate with each frame delivered at its timestamp plus
 ``controller_log.csv`` holds the torques it would command: the joint
 configuration is taken from the sidecar's true end-effector positions by IK
 when the recording has them, otherwise the robot's home configuration.
+
+``[camera]`` (``scale_px_per_m``, ``rotation_deg``, ``handedness``; what
+``vservo calibrate`` writes) gives the controller the calibrated planar camera
+instead of ``controller.rotation_deg`` / ``controller.handedness``.  ``[lens]``
+(``K``, ``dist`` or ``calibration_file``) adds the undistorted coordinates to
+``features.csv``.  When most frames are invalid, the console and
+``summary.json`` warn with the dominant reason and the option to try.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ import numpy as np
 
 import robots
 from camera import Tracker, TrackerParams, open_source, track_source, write_features_csv
+from camera.replay import undistort_table
 from experiments.config import SquareReferenceConfig
 from vsbase.errors import ParameterError, VServoError
 from vsbase.measurement import Measurement
@@ -59,6 +67,49 @@ class ReplayControllerConfig:
 
 
 @dataclass(frozen=True)
+class ReplayCameraConfig:
+    """The calibrated planar camera (``vservo calibrate`` writes these keys; None: not given)."""
+
+    scale_px_per_m: float | None = None  #: ``h`` [px/m]
+    rotation_deg: float | None = None    #: ``θ`` [deg]; overrides controller.rotation_deg
+    handedness: int | None = None        #: +1 or -1; overrides controller.handedness
+
+    def __post_init__(self) -> None:
+        if self.scale_px_per_m is not None:
+            check_positive("camera.scale_px_per_m", self.scale_px_per_m)
+        if self.rotation_deg is not None:
+            check_range("camera.rotation_deg", self.rotation_deg, -360.0, 360.0)
+        if self.handedness is not None:
+            check_choice("camera.handedness", self.handedness, (1, -1))
+
+
+@dataclass(frozen=True)
+class LensConfig:
+    """Lens intrinsics for undistorted features: OpenCV ``K`` (9 numbers, row-major) and ``dist``,
+    or an OpenCV calibration file (``cv2.FileStorage``: camera_matrix, distortion_coefficients)."""
+
+    K: tuple[float, ...] | None = None
+    dist: tuple[float, ...] | None = None
+    calibration_file: str = ""
+
+    def __post_init__(self) -> None:
+        if (self.K is None) != (self.dist is None):
+            raise ParameterError("lens.K and lens.dist are not allowed one without the other: give both")
+        if self.K is not None:
+            if self.calibration_file:
+                raise ParameterError("lens.calibration_file is not allowed with lens.K and lens.dist: give one")
+            from camera.lens import lens_arrays
+            lens_arrays(self.K, self.dist)
+
+    def arrays(self):
+        """``(K, dist)`` or None."""
+        from camera.lens import lens_arrays, load_opencv_calibration
+        if self.calibration_file:
+            return load_opencv_calibration(self.calibration_file)
+        return None if self.K is None else lens_arrays(self.K, self.dist)
+
+
+@dataclass(frozen=True)
 class ReplayConfig:
     """Configuration of ``vservo replay`` (``source`` and ``fps`` also from the command line)."""
 
@@ -68,6 +119,8 @@ class ReplayConfig:
     tracker: TrackerParams = TrackerParams()  #: the tracker's own parameters (camera.TrackerParams)
     controller: ReplayControllerConfig = ReplayControllerConfig()
     reference: SquareReferenceConfig = SquareReferenceConfig()
+    camera: ReplayCameraConfig = ReplayCameraConfig()
+    lens: LensConfig = LensConfig()
 
     def __post_init__(self) -> None:
         if self.fps is not None:
@@ -95,12 +148,15 @@ class ReplayExperiment(Experiment):
         if out.exists() and not out.is_dir():  # before the (possibly long) tracking
             prepare_out_dir(out)
         tracker = Tracker(cfg.tracker)
+        lens = cfg.lens.arrays()            # a bad calibration file is refused before the tracking
         src = open_source(cfg.source, fps=cfg.fps)
         try:
             table = track_source(src, tracker, max_frames=cfg.max_frames)
             size, truth = src.frame_size, src.truth
         finally:
             src.close()
+        if lens is not None:
+            undistort_table(table, *lens)
         out = prepare_out_dir(out)
         write_features_csv(out / "features.csv", table)
         summary = {"experiment": "replay", "source": str(cfg.source), **table.summary,
@@ -125,7 +181,10 @@ class ReplayExperiment(Experiment):
         model = robots.three_rrr() if c.robot == "three_rrr" else robots.five_bar()
         w, h = size
         center = ((w - 1) / 2.0, (h - 1) / 2.0)
-        est = PlanarCamera(h_px_per_m=1.0, theta_rad=math.radians(c.rotation_deg), handedness=c.handedness,
+        cam = cfg.camera
+        theta = math.radians(c.rotation_deg if cam.rotation_deg is None else cam.rotation_deg)
+        est = PlanarCamera(h_px_per_m=1.0 if cam.scale_px_per_m is None else cam.scale_px_per_m,
+                           theta_rad=theta, handedness=c.handedness if cam.handedness is None else cam.handedness,
                            c_px=center)
         ref = r.build(center, c.control_dt_s)
         frame_period = float(np.median(np.diff(table.t_s)))

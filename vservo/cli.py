@@ -36,6 +36,7 @@ examples:
   vservo check square --set camera.latency_frames=3
   vservo run circle --set trajectory.period_s=8 --video
   vservo replay runs/square-*/camera.avi --out runs/replay
+  vservo calibrate runs/square-*/camera_raw.avi runs/square-*/log.csv --out cam.toml
   vservo sweep square --grid controller.k3=0,5.73e-8 --grid camera.fps=250,500
 exit codes: 0 ok, 2 invalid input, 3 refused by the stability certificate, 4 run-time fault,
   130 interrupted (Ctrl-C; the log up to then is kept)
@@ -89,6 +90,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-frames", type=int, metavar="N",
                    help="stop after N frames (needed for a live device index such as 0)")
     _add_config_args(p)
+
+    p = sub.add_parser("calibrate", help="fit the planar camera (h, θ, handedness, offset) from a recording "
+                       "and the robot's joint log; writes a TOML for --config",
+                       description="Pair each valid frame of RECORDING (video, or features.csv of `vservo replay`) "
+                       "with the end-effector position of JOINT_LOG (t_s and x_m,y_m, or q1..qn with --robot) at "
+                       "its capture time, fit X_i = h R(θ) F (X − O) + C_i robustly, print it with its residuals "
+                       "and write it as TOML (refused with exit 2 when the fit is poor).")
+    p.add_argument("recording", help="video file or features.csv")
+    p.add_argument("joint_log", help="CSV with t_s and x_m,y_m or q1..qn (a run's log.csv has both)")
+    p.add_argument("--out", default="camera_calibration.toml", metavar="FILE.toml",
+                   help="where to write the calibration (default camera_calibration.toml)")
+    p.add_argument("--robot", choices=("three_rrr", "five_bar"),
+                   help="take the position from the encoder angles q1..qn by this robot's forward kinematics")
+    p.add_argument("--time-offset-s", type=float, default=0.0, metavar="S",
+                   help="added to the frames' timestamps to put them on the joint log's clock [s]")
+    p.add_argument("--threshold-px", type=float, default=1.0, metavar="PX",
+                   help="RANSAC inlier distance [px] (default 1)")
+    p.add_argument("--fps", type=float, help="frame rate [1/s] when the video has none")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="tracker.KEY=VALUE",
+                   help="tracker setting for a video (repeatable)")
 
     p = sub.add_parser("sweep", help="run a grid of configurations in parallel, one directory per point",
                        description="Run the Cartesian product of --grid values; writes one run directory "
@@ -179,7 +200,14 @@ def _cmd_replay(args) -> int:
     print(f"results in {out}")
     for key in summary.get("headline", []):
         print(f"  {key:<28} {format_value(summary[key])}")
+    for w in summary.get("warnings", []):
+        print(f"vservo: warning: {w}", file=sys.stderr)
     return EXIT_OK
+
+
+def _cmd_calibrate(args) -> int:
+    from experiments.calibrate import main
+    return main(args)
 
 
 def _cmd_sweep(args) -> int:
@@ -207,7 +235,7 @@ def _cmd_bench(args) -> int:
 
 
 COMMANDS = {"list": _cmd_list, "run": _cmd_run, "check": _cmd_check, "replay": _cmd_replay,
-            "sweep": _cmd_sweep, "bench": _cmd_bench}
+            "calibrate": _cmd_calibrate, "sweep": _cmd_sweep, "bench": _cmd_bench}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
