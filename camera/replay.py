@@ -42,7 +42,8 @@ _HINTS = (
     ("ambiguous", "two blobs look alike: give the marker's start `--set tracker.init_px=[u,v]`"),
     ("blob too small", "a small marker? lower `--set tracker.min_area_px=...`"),
     ("blob not disc-shaped", "an elongated or blurred marker? raise `--set tracker.max_compactness=...`"),
-    ("blob touches the image border", "the marker is out of view in these frames (nothing to change if so)"),
+    ("blob touches the image border", "the marker is partly out of view in these frames; if it is in view, a "
+                                      "dark marker? `--set tracker.polarity=dark`"),
     ("no marker pixels", "set `--set tracker.weight_floor=...` below the marker's grey level"),
 )
 

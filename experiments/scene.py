@@ -34,7 +34,8 @@ def estimate_of(true: PlanarCamera, cfg: CameraConfig) -> PlanarCamera:
 
 def make_sensor(cam: PinholeCamera, cfg: CameraConfig, faults: FaultConfig) -> CameraSensor:
     return CameraSensor(cam, tracker=Tracker(TrackerParams(median_px=cfg.tracker_median_px,
-                                                           backend=cfg.tracker_backend)),
+                                                           backend=cfg.tracker_backend,
+                                                           marker_radius_px=cfg.marker_radius_m * cfg.scale_px_per_m)),
                         blur_samples=cfg.blur_samples, render=cfg.render,
                         style=RenderStyle(marker_radius_m=cfg.marker_radius_m, noise_sigma=cfg.noise_std),
                         faults=FrameFaults(drop_prob=faults.drop_prob, occlusions_s=faults.occlusions_s,

@@ -1,6 +1,7 @@
 """`vservo replay` of a run's own recording reproduces the features the controller saw."""
 
 import csv
+import json
 
 import numpy as np
 
@@ -59,3 +60,123 @@ def test_replay_max_frames(run_exp, tmp_path):
         assert len(list(csv.DictReader(fh))) == 25
     assert cli.main(["replay", str(o.out_dir / "camera_raw.avi"), "--max-frames", "0"]) == 2
 
+
+
+# ----------------------------------------------------------------------------- issue 12
+def _calibration_run(run_exp):
+    # 3 s of the square: the marker visits three corners of the 32 px square
+    return run_exp("square", ["duration_s=3"], video=True, sub="cal")
+
+
+def test_calibrate_recovers_the_camera_of_a_run_and_its_toml_drives_check_and_replay(run_exp, tmp_path, capsys):
+    import math
+    import tomllib
+
+    o = _calibration_run(run_exp)
+    true = o.summary["camera_planar"]
+    toml = tmp_path / "cam.toml"
+    rc = cli.main(["calibrate", str(o.out_dir / "camera_raw.avi"), str(o.out_dir / "log.csv"), "--out", str(toml)])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "residual" in printed and "px RMS" in printed
+    cam = tomllib.loads(toml.read_text())["camera"]
+    # measured: h 0.005 % off, θ 0.02° off, 0.05 px RMS
+    assert abs(cam["scale_px_per_m"] / true["h_px_per_m"] - 1.0) < 0.005
+    assert abs(cam["rotation_deg"] - true["theta_deg"]) < 0.1
+    assert "handedness" not in cam and true["handedness"] == -1            # the looking-down camera's
+    assert "handedness = -1" in toml.read_text()
+    assert cli.main(["check", "square", "--config", str(toml)]) in (0, 3)  # accepted (exit 2 would be a bad key)
+    out = tmp_path / "replay"
+    assert cli.main(["replay", str(o.out_dir / "camera_raw.avi"), "--out", str(out), "--config", str(toml),
+                     "--set", "controller.robot=three_rrr", "--max-frames", "200"]) == 0
+    assert (out / "controller_log.csv").exists()
+    assert math.isfinite(json.loads((out / "summary.json").read_text())["max_abs_torque_Nm"][0])
+
+
+def test_calibrate_with_20_percent_outlier_frames_and_a_poor_fit_refused(run_exp, tmp_path, capsys):
+    import tomllib
+
+    from camera import read_features_csv, write_features_csv
+
+    o = _calibration_run(run_exp)
+    true = o.summary["camera_planar"]
+    out = tmp_path / "replay"
+    assert cli.main(["replay", str(o.out_dir / "camera_raw.avi"), "--out", str(out)]) == 0
+    table = read_features_csv(out / "features.csv")
+    rng = np.random.default_rng(0)
+    bad = rng.random(len(table)) < 0.2                    # a fifth of the frames followed something else
+    table.u_px[bad] = rng.uniform(0, 128, bad.sum())
+    table.v_px[bad] = rng.uniform(0, 128, bad.sum())
+    write_features_csv(tmp_path / "features_bad.csv", table)
+    toml = tmp_path / "cam.toml"
+    assert cli.main(["calibrate", str(tmp_path / "features_bad.csv"), str(o.out_dir / "log.csv"),
+                     "--out", str(toml)]) == 0
+    cam = tomllib.loads(toml.read_text())["camera"]
+    assert abs(cam["scale_px_per_m"] / true["h_px_per_m"] - 1.0) < 0.005
+    assert abs(cam["rotation_deg"] - true["theta_deg"]) < 0.1
+    # the joint log of another time: refused with exit 2, saying what is missing
+    capsys.readouterr()
+    rc = cli.main(["calibrate", str(tmp_path / "features_bad.csv"), str(o.out_dir / "log.csv"),
+                   "--time-offset-s", "0.7", "--out", str(tmp_path / "no.toml")])
+    assert rc == 2 and not (tmp_path / "no.toml").exists()
+    assert "calibration refused" in capsys.readouterr().err
+
+
+def test_replay_of_a_video_with_a_glint_keeps_its_frames_and_a_dark_marker_gets_a_hint(tmp_path, capsys):
+    from tests.camera import footage as fg
+
+    rng = np.random.default_rng(9)
+    truth = fg.path(200)
+    frames = [fg.frame(fg.flat(), [(u, v, fg.R_PX)], glints=[(20.0, 110.0)], rng=rng) for u, v in truth]
+    video = fg.write_video(tmp_path / "glint.avi", frames, "MJPG")
+    out = tmp_path / "r"
+    assert cli.main(["replay", str(video), "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["valid"] >= 0.99 * s["frames"] and not any("invalid" in w for w in s["warnings"])
+    dark = [fg.frame(fg.flat(220.0), [(u, v, fg.R_PX)], marker=30.0, rng=rng) for u, v in truth]
+    video = fg.write_video(tmp_path / "dark.avi", dark, "MJPG")
+    capsys.readouterr()
+    assert cli.main(["replay", str(video), "--out", str(tmp_path / "d")]) == 0
+    s = json.loads((tmp_path / "d" / "summary.json").read_text())
+    assert s["valid"] == 0 and any("tracker.polarity=dark" in w for w in s["warnings"])
+    assert "tracker.polarity=dark" in capsys.readouterr().err                # on the console too
+    assert cli.main(["replay", str(video), "--out", str(tmp_path / "d2"), "--set", "tracker.polarity=dark"]) == 0
+    s = json.loads((tmp_path / "d2" / "summary.json").read_text())
+    assert s["valid"] >= 0.99 * s["frames"]
+
+
+def test_replay_writes_undistorted_coordinates_with_lens_intrinsics(tmp_path):
+    import cv2
+
+    from tests.camera import footage as fg
+
+    rng = np.random.default_rng(10)
+    truth = fg.path(30)
+    frames = [fg.frame(fg.flat(), [(u, v, fg.R_PX)], rng=rng) for u, v in truth]
+    video = fg.write_video(tmp_path / "clip.avi", frames, "MJPG")
+    K = [150.0, 0.0, 63.5, 0.0, 150.0, 63.5, 0.0, 0.0, 1.0]
+    dist = [-0.2, 0.05, 0.001, -0.001, 0.0]
+    out = tmp_path / "lens"
+    assert cli.main(["replay", str(video), "--out", str(out), "--set", f"lens.K={K}",
+                     "--set", f"lens.dist={dist}"]) == 0
+    with (out / "features.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    uv = np.array([[float(r["u_px"]), float(r["v_px"])] for r in rows])
+    und = np.array([[float(r["u_undist_px"]), float(r["v_undist_px"])] for r in rows])
+    # against the forward model: distorting the undistorted points gives back the tracked ones
+    Km = np.array(K).reshape(3, 3)
+    norm = (und - Km[:2, 2]) / (Km[0, 0], Km[1, 1])
+    back, _ = cv2.projectPoints(np.column_stack([norm, np.ones(len(norm))]), np.zeros(3), np.zeros(3), Km,
+                                np.array(dist))
+    np.testing.assert_allclose(back.reshape(-1, 2), uv, atol=1e-3)
+    # an OpenCV calibration file gives the same
+    fs = cv2.FileStorage(str(tmp_path / "calib.yml"), cv2.FILE_STORAGE_WRITE)
+    fs.write("camera_matrix", Km)
+    fs.write("distortion_coefficients", np.array(dist).reshape(1, -1))
+    fs.release()
+    out2 = tmp_path / "lens2"
+    assert cli.main(["replay", str(video), "--out", str(out2), "--set",
+                     f"lens.calibration_file={tmp_path / 'calib.yml'}"]) == 0
+    with (out2 / "features.csv").open() as fh:
+        rows2 = list(csv.DictReader(fh))
+    assert [r["u_undist_px"] for r in rows2] == [r["u_undist_px"] for r in rows]
