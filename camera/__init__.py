@@ -9,10 +9,14 @@ Public names::
     FrameSource, VideoFileSource, ImageFolderSource, DeviceSource, open_source   camera.sources
     Recorder, read_sidecar, sidecar_path                 camera.record
     FeatureTable, track_source, write_features_csv, read_features_csv   camera.replay
+    PlanarFit, fit_planar_camera, fit_problems          camera.calibrate  planar camera from point pairs
+    load_opencv_calibration, undistort_px               camera.lens       lens distortion (OpenCV K, dist)
 
 ``camera`` depends on ``vsbase`` only (never on ``vservo``, ``robots`` or ``experiments``).
 """
 
+from camera.calibrate import PlanarFit, fit_planar_camera, fit_problems
+from camera.lens import load_opencv_calibration, undistort_px
 from camera.pinhole import PinholeCamera
 from camera.record import SIDECAR_COLUMNS, Recorder, read_sidecar, sidecar_path
 from camera.render import Renderer, RenderStyle
@@ -29,4 +33,5 @@ __all__ = [
     "FrameSource", "VideoFileSource", "ImageFolderSource", "DeviceSource", "open_source", "natural_key",
     "Recorder", "read_sidecar", "sidecar_path", "SIDECAR_COLUMNS",
     "FeatureTable", "track_source", "write_features_csv", "read_features_csv", "FEATURE_COLUMNS",
+    "PlanarFit", "fit_planar_camera", "fit_problems", "load_opencv_calibration", "undistort_px",
 ]

@@ -98,13 +98,14 @@ def test_dropped_frames_are_invalid_with_their_reason(tmp_path, capsys):
     assert np.any(bad) and np.all(np.isnan(log["u_px"][bad]))  # no invented feature in the log
 
 
-def test_salt_and_pepper_noise_shows_in_invalid_frames(tmp_path, capsys):
+def test_salt_and_pepper_noise_no_longer_invalidates_frames(tmp_path, capsys):
+    # issue 12 changed this (it used to give "several candidates" frames): the tracker selects the marker
+    # among the salt specks, so the injected fault leaves (almost) every frame valid
     out = tmp_path / "sp"
     assert cli.main(["run", "square", "--out", str(out), "--quiet", "--set", "duration_s=0.3",
                      "--set", "faults.salt_pepper=0.02"]) == 0, capsys.readouterr().err
     s, log, events = _read(out)
-    assert s["invalid_frames"] > 0 and s["status"] == "ok"
-    assert any("candidates" in e["detail"] or "specks" in e["detail"] for e in events if e["kind"] == "marker_lost")
+    assert s["status"] == "ok" and s["invalid_frames"] <= 0.01 * s["frames"]
 
 
 def test_latency_jitter_delays_frames_within_its_bound(tmp_path, capsys):
