@@ -253,3 +253,18 @@ def test_the_two_tracker_backends_agree_on_a_rendered_sequence(params):
     # each of the 3 jumps costs coast_frames + 1 = 6 invalid frames (issue 12: a jump out of the gate is
     # not followed at once); the rest are valid
     assert n_valid >= 150 - 3 * 6 - 2 and searches == {"roi", "full"}
+
+
+@pytest.mark.parametrize("backend", ["compiled", "opencv"])
+def test_a_marker_near_the_top_edge(backend):
+    # issue 18: just inside the top edge the centroid is exact; touching it the frame is invalid
+    from camera import Tracker, TrackerParams
+    yy, xx = np.mgrid[:64, :64]
+
+    def disc(u, v):
+        return np.clip(np.rint(16 + 224 * np.clip(4.5 + 0.5 - np.hypot(xx - u, yy - v), 0, 1)), 0, 255).astype(np.uint8)
+
+    inside = Tracker(TrackerParams(backend=backend)).track(disc(30.3, 5.6))
+    assert inside.valid and abs(inside.uv_px[0] - 30.3) < 0.05 and abs(inside.uv_px[1] - 5.6) < 0.05
+    touching = Tracker(TrackerParams(backend=backend)).track(disc(30.3, 4.0))
+    assert not touching.valid and touching.reason.startswith("blob touches the image border")
