@@ -328,13 +328,16 @@ def config_class(base: type, table: Mapping, sets: Mapping, *, inputs: str,
     kind = _chosen(table, sets, f"{robot_f}.kind", defaults[robot_f].kind)
     law = _chosen(table, sets, f"{ctrl_f}.law", defaults[ctrl_f].law)
     params_cls = robot(kind, f"{robot_f}.kind").params_cls
+    # an experiment's own specialisation of the robot's parameters (the circle's friction-free table) stays
+    default_model = type(defaults[model_f])
+    model_cls = default_model if issubclass(default_model, params_cls) else params_cls
     ctrl_cls = _with_law(controller(law, f"{ctrl_f}.law", inputs).config_cls, law)
-    if params_cls is type(defaults[model_f]) and ctrl_cls is type(defaults[ctrl_f]):
+    if model_cls is default_model and ctrl_cls is type(defaults[ctrl_f]):
         return base
-    key = (base, params_cls, ctrl_cls)
+    key = (base, model_cls, ctrl_cls)
     if key not in _CLASSES:
         _CLASSES[key] = dataclasses.make_dataclass(
-            base.__name__, [(model_f, params_cls, dataclasses.field(default_factory=params_cls)),
+            base.__name__, [(model_f, model_cls, dataclasses.field(default_factory=model_cls)),
                             (ctrl_f, ctrl_cls, dataclasses.field(default_factory=ctrl_cls))],
             bases=(base,), frozen=True, namespace={"__doc__": base.__doc__, "__module__": base.__module__})
     return _CLASSES[key]
