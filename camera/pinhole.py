@@ -17,7 +17,7 @@ and lands on the pixel ``u = f_x x' + s\\,y' + c_x``, ``v = f_y y' + c_y`` [px]
 
 For an optical axis perpendicular to the robot plane ``z_W = 0`` at distance
 ``Z`` (and no distortion, square pixels, no skew) this is exactly the planar
-model of DESIGN.md §2, ``X_i = h R(θ) F (X − O) + C_i`` with ``h = f/Z``
+model (docs/theory.md), ``X_i = h R(θ) F (X − O) + C_i`` with ``h = f/Z``
 (:meth:`PinholeCamera.planar`).  A camera above the plane looking down
 (optical axis ``−z_W``) sees the plane from its ``+z`` side and, with v
 pointing down, gives a mirror image: ``F = diag(1, −1)``, handedness −1.
@@ -343,7 +343,7 @@ class PinholeCamera:
 
     # ------------------------------------------------------------------ planar model
     def planar(self, tol: float = 1e-9) -> PlanarCamera:
-        """The planar model ``X_i = h R(θ) F (X − O) + C_i`` this camera implies (DESIGN.md §2).
+        """The planar model ``X_i = h R(θ) F (X − O) + C_i`` this camera implies (docs/theory.md).
 
         Exact (not a fit): valid only when the optical axis is perpendicular
         to the plane (``|R_CW[2, 2]| ≥ 1 − tol``), the plane is in front of

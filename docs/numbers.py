@@ -186,7 +186,158 @@ def render_circle(d: dict) -> str:
     return table(header, rows)
 
 
+# ----------------------------------------------------------------------------- circle from rest (seed 000's gains)
+REST_ROWS = [
+    ("as printed (Kp = 100, Kv = 500)", "vservo run circle --set start=rest"),
+    ("swapped (Kp = 500, Kv = 100)", "vservo run circle --set start=rest --set controller.gain_reading=swapped"),
+]
+
+
+def measure_rest(scratch: Path) -> dict:
+    from vservo.runlog import RunLog
+
+    rows = []
+    for label, cmd in REST_ROWS:
+        s = run_summary(cmd, scratch)
+        log = RunLog.from_csv(Path(s["_out"]) / "log.csv")
+        t = log["t_s"]
+        e = np.max(np.abs(np.stack([log["q1_ref"] - log["q1"], log["q2_ref"] - log["q2"]], axis=1)), axis=1)
+        above = np.nonzero(e > 0.02)[0]
+        within = float(t[above[-1] + 1]) if above.size and above[-1] + 1 < len(t) else None
+        at = {f"{x:g}": float(e[np.searchsorted(t, x - 1e-9)]) for x in (1.0, 2.0)}
+        rows.append({"label": label, "command": cmd, "_exit_code": s["_exit_code"], "within_0p02_rad_from_s": within,
+                     "error_at_s_rad": at, "hold_last_4s_rad": float(np.max(e[t >= t[-1] - 4.0]))})
+    return {"rows": rows}
+
+
+def render_rest(d: dict) -> str:
+    header = ["seed 000's gains, from rest", "command", "error at 1 s / 2 s [rad]",
+              "within 0.02 rad from [s]", "largest error, last 4 s [rad]"]
+    return table(header, [[r["label"], f"`{r['command']}`",
+                           f"{sig(r['error_at_s_rad']['1'], 2)} / {sig(r['error_at_s_rad']['2'], 2)}",
+                           sig(r["within_0p02_rad_from_s"], 2), sig(r["hold_last_4s_rad"], 2)]
+                          for r in d["rows"]])
+
+
+# ----------------------------------------------------------------------------- frame-rate limits (vservo check)
+#: per latency in frames: the longest frame period [s] with every shorter one certified (found by
+#: ``--scan``), and isolated certified periods beyond it; the commands below check both sides of each
+CHECK_BOUNDARIES = {0: (11.7e-3, [12.0e-3]), 1: (4.8e-3, [5.0e-3]), 2: (3.0e-3, []), 3: (2.1e-3, [])}
+
+
+def _check(fps: float, latency: int) -> int:
+    return vservo(["check", "square", "--set", f"camera.fps={fps!r}", "--set", f"camera.latency_frames={latency}"])[0]
+
+
+def measure_check(scratch: Path) -> dict:
+    rows = []
+    for latency, (p_max, isolated) in CHECK_BOUNDARIES.items():
+        verdicts = {}
+        for p in (p_max, p_max + 1e-4, *[x for q in isolated for x in (q, q + 1e-4)]):
+            fps = 1.0 / round(p, 4)
+            verdicts[f"{p * 1e3:.1f}"] = _check(fps, latency)
+        rows.append({"latency_frames": latency, "longest_period_s": p_max, "isolated_periods_s": isolated,
+                     "exit_codes": verdicts})
+    default = vservo(["check", "square", "--set", "camera.rotation_error_deg=40"])[0]
+    beyond = vservo(["check", "square", "--set", "camera.rotation_error_deg=40.5"])[0]
+    return {"rows": rows, "rotation_error_deg": {"40": default, "40.5": beyond}}
+
+
+def render_check(d: dict) -> str:
+    header = ["latency [frames]", "certified for every frame period up to", "isolated certified periods",
+              "`vservo check` exit codes (period [ms]: code)"]
+    rows = []
+    for r in d["rows"]:
+        p = r["longest_period_s"]
+        iso = ", ".join(f"{x * 1e3:.1f} ms ({1 / x:.1f} frames/s)" for x in r["isolated_periods_s"]) or "none"
+        codes = ", ".join(f"{k}: {v}" for k, v in r["exit_codes"].items())
+        rows.append([str(r["latency_frames"]), f"{p * 1e3:.1f} ms (from {1 / p:.1f} frames/s)", iso, codes])
+    return table(header, rows)
+
+
+# ----------------------------------------------------------------------------- plant accuracy
+def measure_plant(scratch: Path) -> dict:
+    from robots import plant_accuracy as pa
+
+    out = {}
+    for h in (1e-4, 2.5e-4, 1 / 3 * 1e-3, 5e-4):
+        out[f"{h * 1e3:.3g}"] = {"free_swing_rad": pa.free_swing(h).error, "closed_loop_rad": pa.closed_loop(h).error,
+                                 "three_rrr_m": pa.three_rrr(h).error}
+    return {"by_substep_ms": out}
+
+
+def render_plant(d: dict) -> str:
+    header = ["largest substep [ms]", "five-bar free swing, 2 s [rad]", "gravity-compensated closed loop, 1 s [rad]",
+              "3-RRR, 2 s [mm]"]
+    return table(header, [[("**1/3 (default)**" if k == "0.333" else k), sig(v["free_swing_rad"], 2),
+                           sig(v["closed_loop_rad"], 2), sig(v["three_rrr_m"] * 1e3, 2)]
+                          for k, v in d["by_substep_ms"].items()])
+
+
+# ----------------------------------------------------------------------------- speed (machine-dependent)
+SPEED_REPEATS = 3
+
+
+def measure_speed(scratch: Path) -> dict:
+    """``vservo bench`` (the full suite) ``SPEED_REPEATS`` times, and once ``--quick``."""
+    from benchmarks import suite
+
+    runs = []
+    for _ in range(SPEED_REPEATS):
+        with contextlib.redirect_stdout(io.StringIO()):
+            runs.append(suite.run())
+    quick = suite.run(quick=True)
+
+    def spread(get):
+        vals = sorted(get(r) for r in runs)
+        return {"median": vals[len(vals) // 2], "min": vals[0], "max": vals[-1]}
+    pu = lambda k: (lambda r: r["per_update"][k])  # noqa: E731
+    return {
+        "repeats": SPEED_REPEATS, "machine": runs[0]["machine"],
+        "reference_loop_ms": spread(lambda r: r["machine"]["reference_loop_ms"]["min"]),
+        "square": spread(lambda r: r["square"]["realtime_factor"]),
+        "square_quick": quick["square"]["realtime_factor"],
+        "square_true_projection": spread(lambda r: r["square_no_render"]["realtime_factor"]),
+        "square_fivebar": spread(lambda r: r["square_fivebar"]["realtime_factor"]),
+        "circle": spread(lambda r: r["circle"]["realtime_factor"]),
+        "ibvs_us": spread(pu("ibvs_us")), "ctc_us": spread(pu("ctc_us")),
+        "render_track_128_us": spread(pu("render_track_128_us")),
+        "track_640x480_fps": spread(lambda r: r["tracker"]["640x480"]["track_fps"]),
+        "gym_env_to_runner": spread(lambda r: r["gym"]["env_to_runner"]),
+        "gym_async_steps_per_s": spread(lambda r: r["gym"]["vector"]["async_steps_per_s"]),
+        "suite_s": spread(lambda r: r["suite_s"]),
+    }
+
+
+def render_speed(d: dict) -> str:
+    m = d["machine"]
+    rng = lambda x, f="{:.1f}": f"{f.format(x['median'])} ({f.format(x['min'])}–{f.format(x['max'])})"  # noqa: E731
+    rows = [
+        ["`square` real-time factor (1 kHz control, 500 frames/s rendered and tracked)", rng(d["square"]) + " ×",
+         "≥ 20 ×"],
+        ["`square` with `camera.render=false` (true projection)", rng(d["square_true_projection"]) + " ×", ""],
+        ["`square-fivebar` real-time factor", rng(d["square_fivebar"]) + " ×", ""],
+        ["`circle` real-time factor", rng(d["circle"]) + " ×", "≥ 30 ×"],
+        ["IBVS-PID update (3-RRR, S and the torque map included)", rng(d["ibvs_us"]) + " µs", "≤ 15 µs"],
+        ["CTC update (five-bar)", rng(d["ctc_us"]) + " µs", "≤ 25 µs"],
+        ["render + track one 128×128 frame", rng(d["render_track_128_us"]) + " µs", "≤ 30 µs"],
+        ["tracking a 640×480 FFV1 video (decoding apart)", rng(d["track_640x480_fps"], "{:,.0f}") + " frames/s",
+         "≥ 2,000"],
+        ["Gymnasium env against the runner, IBVS-PID at 1 ms", rng(d["gym_env_to_runner"], "{:.2f}") + " ×",
+         "≤ 1.2 ×"],
+        ["async vector env, 2 workers", rng(d["gym_async_steps_per_s"], "{:,.0f}") + " steps/s", ""],
+    ]
+    head = (f"On {m['cpu']} ({m['cores']} cores), Python {m['python']}, numpy {m['numpy']}, pymunk {m['pymunk']}, "
+            f"OpenCV {m['opencv']}: the median of {d['repeats']} full suites (range in brackets), the "
+            f"reference loop at {d['reference_loop_ms']['min']:.0f}–{d['reference_loop_ms']['max']:.0f} ms. "
+            f"`--quick` (fewer, shorter runs) gave {d['square_quick']:.1f} × for `square`: a rough figure, "
+            "not the one above.\n\n")
+    return head + table(["quantity", "measured", "target"], rows)
+
+
 # ----------------------------------------------------------------------------- machine
+
+
 def machine() -> dict:
     import numba
     import pymunk

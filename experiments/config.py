@@ -139,7 +139,7 @@ def _nearby_fps(fps: float, physics_dt_s: float) -> str:
 
 
 def check_timing(physics_dt_s: float, camera: CameraConfig, faults: FaultConfig | None = None) -> None:
-    """Camera periods against the physics tick (DESIGN.md §1), with the dotted keys the user sets."""
+    """Camera periods against the physics tick, with the dotted keys the user sets."""
     period = 1.0 / camera.fps
     n = period / physics_dt_s
     if round(n) < 1 or abs(n - round(n)) > 1e-9 * max(1.0, n):

@@ -59,7 +59,7 @@ class SquareConfig:
     reference: SquareReferenceConfig = SquareReferenceConfig()
     robot: RobotConfig = RobotConfig()
     faults: FaultConfig = FaultConfig()
-    model: ThreeRRRParams = ThreeRRRParams()  #: the parameters of ``robot.kind`` (DESIGN.md §3 defaults)
+    model: ThreeRRRParams = ThreeRRRParams()  #: the parameters of ``robot.kind`` (our 3-RRR defaults, docs/theory.md)
     safety: SafetyConfig = SafetyConfig()
 
     def __post_init__(self) -> None:
@@ -195,7 +195,7 @@ class SquareExperiment(Experiment):
             raise ConfigurationRefused(
                 f"camera.handedness_error = true: the controller assumes image handedness {est.handedness} "
                 f"but the camera's is {true_planar.handedness}; with a mirrored R̂ the IBVS loop diverges for "
-                "every rotation estimate (DESIGN.md §2)", certificate=cert)
+                "every rotation estimate (docs/theory.md, handedness)", certificate=cert)
         ctrl = law.build(cfg.controller, ctx)
         with config_keys(_KEYS, "camera/faults"):
             sensor = make_sensor(cam, cfg.camera, cfg.faults)

@@ -1,4 +1,4 @@
-"""The one exception hierarchy of the lab (DESIGN.md §2).
+"""The one exception hierarchy of the lab.
 
 ::
 
@@ -13,20 +13,41 @@
     ├── SimulationDiverged               NaN state, loop-closure gap past tolerance, ...
     └── RunInterrupted                   the user stopped the run (Ctrl-C); the log is kept
 
-The CLI maps ``ParameterError`` to exit code 2, ``ConfigurationRefused`` to 3 and
-the run-time faults (``TrackingLost``, ``LeftSafeRegion``, ``SimulationDiverged``,
-``SingularConfiguration`` raised during a run) to 4, ``RunInterrupted`` to 130.
+Each class carries its exit code (the one place the mapping is written, read by
+:func:`exit_code_for`): ``ParameterError`` 2, ``ConfigurationRefused`` 3, the
+run-time faults (``TrackingLost``, ``LeftSafeRegion``, ``SimulationDiverged``,
+``SingularConfiguration`` raised during a run) 4, ``RunInterrupted`` 130.
 """
 
 from __future__ import annotations
+
+__all__ = ["EXIT_OK", "EXIT_INVALID", "EXIT_REFUSED", "EXIT_FAULT", "EXIT_INTERRUPTED", "exit_code_for",
+           "VServoError", "ParameterError", "FrameSourceError", "UnreachablePoint", "ConfigurationRefused",
+           "SingularConfiguration", "TrackingLost", "SimulationDiverged", "RunInterrupted", "LeftSafeRegion"]
+
+#: the command line's exit codes
+EXIT_OK, EXIT_INVALID, EXIT_REFUSED, EXIT_FAULT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
+
+
+def exit_code_for(exc: BaseException | None) -> int:
+    """The exit code of a run that ended with ``exc`` (None: success; an unexpected exception: a fault)."""
+    if exc is None:
+        return EXIT_OK
+    if isinstance(exc, KeyboardInterrupt):
+        return EXIT_INTERRUPTED
+    return getattr(exc, "exit_code", EXIT_FAULT) if isinstance(exc, VServoError) else EXIT_FAULT
 
 
 class VServoError(Exception):
     """Base class of every error raised on purpose by the lab."""
 
+    exit_code = EXIT_FAULT
+
 
 class ParameterError(VServoError, ValueError):
     """Invalid user input; the message names the field, the value and what is allowed."""
+
+    exit_code = EXIT_INVALID
 
 
 class FrameSourceError(ParameterError):
@@ -39,6 +60,8 @@ class UnreachablePoint(ParameterError):
 
 class ConfigurationRefused(VServoError):
     """A controller configuration refused by its stability certificate."""
+
+    exit_code = EXIT_REFUSED
 
     def __init__(self, message: str, certificate: object | None = None):
         super().__init__(message)
@@ -59,6 +82,8 @@ class SimulationDiverged(VServoError):
 
 class RunInterrupted(VServoError):
     """The user interrupted a run (Ctrl-C); the log up to that point is kept."""
+
+    exit_code = EXIT_INTERRUPTED
 
 
 class LeftSafeRegion(VServoError):

@@ -5,7 +5,7 @@
 with ``h > 0`` [px/m], ``R(θ)`` the rotation by θ about the optical axis, ``F``
 the image handedness (identity, or ``diag(1, -1)`` for the mirror image that a
 camera looking down at the robot plane gives with v pointing down), ``O`` [m] a
-point of the plane and ``C_i`` [px] its image (DESIGN.md §2).
+point of the plane and ``C_i`` [px] its image (docs/theory.md).
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from vsbase.errors import ConfigurationRefused, ParameterError, VServoError
+from vsbase.errors import ConfigurationRefused, ParameterError, VServoError, exit_code_for
 from vservo import console, interrupt
 from vservo import experiment as registry
 from vservo.session import (
@@ -294,15 +294,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INVALID
     try:
         return COMMANDS[args.command](args)
-    except ConfigurationRefused as exc:
-        print(f"vservo: refused: {exc}", file=sys.stderr)
-        return EXIT_REFUSED
-    except ParameterError as exc:
-        print(f"vservo: error: {exc}", file=sys.stderr)
-        return EXIT_INVALID
     except VServoError as exc:
-        print(f"vservo: run-time fault: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return EXIT_FAULT
+        what = ("refused: " if isinstance(exc, ConfigurationRefused) else "error: " if isinstance(exc, ParameterError)
+                else f"run-time fault: {type(exc).__name__}: ")
+        print(f"vservo: {what}{exc}", file=sys.stderr)
+        return exit_code_for(exc)
     except BrokenPipeError:  # `vservo ... | head`: the reader left, nothing more to say
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK

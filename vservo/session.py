@@ -32,15 +32,24 @@ from typing import Any
 
 import numpy as np
 
-from vsbase.errors import ConfigurationRefused, ParameterError, RunInterrupted, VServoError
+from vsbase.errors import (  # noqa: F401 - re-exported
+    EXIT_FAULT,
+    EXIT_INTERRUPTED,
+    EXIT_INVALID,
+    EXIT_OK,
+    EXIT_REFUSED,
+    ConfigurationRefused,
+    ParameterError,
+    RunInterrupted,
+    VServoError,
+    exit_code_for,
+)
 from vsbase.jsonable import jsonable
 from vsbase.params import dump_toml, to_mapping
 from vservo import interrupt
 from vservo.experiment import Experiment, Setup
 from vservo.jit_time import compile_timer
 from vservo.loop import RunResult, run_loop
-
-EXIT_OK, EXIT_INVALID, EXIT_REFUSED, EXIT_FAULT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
 
 @dataclass
@@ -298,5 +307,5 @@ def _write_results(exp: Experiment, cfg: Any, setup: Setup, result: RunResult, o
     write_json(out / "summary.json", summary)
     if err is not None and not isinstance(err, VServoError):
         raise err
-    code = EXIT_OK if err is None else EXIT_INTERRUPTED if isinstance(err, RunInterrupted) else EXIT_FAULT
+    code = exit_code_for(err)
     return Outcome(code, summary, out, result)

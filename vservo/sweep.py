@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from vsbase.errors import ParameterError
+from vsbase.errors import ParameterError, exit_code_for
 from vsbase.params import parse_assignment
 from vservo import experiment as registry
 from vservo import interrupt
@@ -121,7 +121,7 @@ def run_point(name: str, point: SweepPoint, sets: tuple[str, ...], config_file: 
                 if outcome.exit_code == 130:
                     row["state"] = "interrupted"
             except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
-                row.update(exit_code=2 if isinstance(exc, ParameterError) else 4, status="fault",
+                row.update(exit_code=exit_code_for(exc), status="fault",
                            error=f"{type(exc).__name__}: {exc}")
     except KeyboardInterrupt:  # stopped before its loop started (or just after it ended, before any file)
         row.update(state="interrupted", exit_code=130, status="fault",

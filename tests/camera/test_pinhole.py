@@ -100,7 +100,7 @@ def test_planar_equals_full_model_for_perpendicular_axis(theta, center):
 
 
 def test_looking_down_image_is_mirrored():
-    """u grows with x and v with −y: the image of the robot frame is mirrored (DESIGN §2)."""
+    """u grows with x and v with −y: the image of the robot frame is mirrored (docs/theory.md, handedness)."""
     cam = PinholeCamera.looking_down((0.0, 0.0), height_m=0.5, scale_px_per_m=1000.0)
     c, ex, ey = cam.project(np.array([[0.0, 0.0], [0.01, 0.0], [0.0, 0.01]]))
     du, dv = ex - c, ey - c

@@ -57,7 +57,7 @@ def test_grey_weighting_beats_the_binary_centroid():
     style = RenderStyle(marker_radius_m=4.5 / H_PX_PER_M)
     grey = _rms(_errors(style, n=150))
     binary = _rms(_errors(style, TrackerParams(weighting="binary"), n=150))
-    assert grey < 0.5 * binary                                  # the 1-px quantisation DESIGN §4 warns about
+    assert grey < 0.5 * binary                                  # the 1-px quantisation a whole-pixel tracker would add
 
 
 def test_motion_blur_centroid_is_the_mean_of_the_samples():

@@ -1,4 +1,4 @@
-"""Timing semantics of the runner (DESIGN.md §1) with an analytic point mass and a ground-truth camera."""
+"""Timing semantics of the runner (docs/theory.md, sampled-data loop): a point mass, a ground-truth camera."""
 
 import numpy as np
 import pytest
