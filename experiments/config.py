@@ -281,10 +281,12 @@ class IBVSConfig:
     """IBVS-PID gains and options (seed 001's gains by default; units in :mod:`vservo.ibvs`).
 
     ``integral = false`` (or ``k3 = 0``) removes the integral action.
-    ``invalid_policy`` (``hold``, ``decay``, ``stop``), ``decay_tau_s`` [s] and
-    ``lost_timeout_s`` [s]: what the law does without a valid measurement (the
-    module's fault policies).  ``law`` names the registered controller
-    (:mod:`vservo.registry`): another law brings its own table.
+    ``invalid_policy`` (``hold``, ``decay``, ``brake``, ``stop``), ``decay_tau_s`` [s],
+    ``lost_timeout_s`` [s], ``reacquire_frames`` (consecutive valid frames that end a
+    gap) and ``brake_damping_Nms_per_rad`` (the joint damping while blind): what the
+    law does without a valid measurement (the fault policies of :mod:`vservo.ibvs`).
+    ``law`` names the registered controller (:mod:`vservo.registry`): another law
+    brings its own table.
     """
 
     law: str = "ibvs_pid"
@@ -298,6 +300,8 @@ class IBVSConfig:
     invalid_policy: str = "hold"
     lost_timeout_s: float = 0.5
     decay_tau_s: float = 0.05
+    reacquire_frames: int = 3
+    brake_damping_Nms_per_rad: float = 0.2
     discretization: str = "zoh_mean"
 
     def __post_init__(self) -> None:
@@ -308,6 +312,8 @@ class IBVSConfig:
         check_choice("controller.invalid_policy", self.invalid_policy, POLICIES)
         check_range("controller.lost_timeout_s", self.lost_timeout_s, 0.0, MAX_DURATION_S, lo_open=True)
         check_range("controller.decay_tau_s", self.decay_tau_s, 0.0, MAX_DURATION_S, lo_open=True)
+        check_int("controller.reacquire_frames", self.reacquire_frames, 1)
+        check_nonnegative("controller.brake_damping_Nms_per_rad", self.brake_damping_Nms_per_rad)
         check_choice("controller.discretization", self.discretization, METHODS)
 
 

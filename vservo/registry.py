@@ -21,10 +21,6 @@ A robot entry point names a factory ``f(params=None) -> RobotModel``
 (:class:`vservo.contracts.RobotModel`): called without arguments it builds the
 default model, whose ``params`` dataclass type becomes the ``model`` table.  A
 controller entry point names a :class:`ControllerComponent`.
-
-When ``vservo`` runs from a source tree (``PYTHONPATH``) whose installed
-metadata predates an entry point, the entry points of the tree's own
-``pyproject.toml`` are read as well (the installed ones win).
 """
 
 from __future__ import annotations
@@ -32,12 +28,9 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import inspect
-import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from importlib import import_module
 from importlib.metadata import entry_points
-from pathlib import Path
 from typing import Any
 
 from vsbase.errors import ParameterError, VServoError
@@ -185,33 +178,8 @@ class _Group:
         return items[name]
 
 
-def _source_entry_points(group: str) -> list[tuple[str, str]]:
-    """``(name, "module:attr")`` of ``group`` in the ``pyproject.toml`` of the source tree ``vservo`` runs from."""
-    path = Path(__file__).resolve().parents[1] / "pyproject.toml"
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError):
-        return []
-    if data.get("project", {}).get("name") != "vservo":
-        return []
-    return list(data["project"].get("entry-points", {}).get(group, {}).items())
-
-
-def _load_value(value: str) -> Any:
-    module, _, attr = value.partition(":")
-    obj = import_module(module.strip())
-    for part in attr.strip().split(".") if attr else ():
-        obj = getattr(obj, part)
-    return obj
-
-
 def _entry_points(group: str) -> list[tuple[str, str, Callable[[], Any]]]:
-    found = [(ep.name, ep.value, ep.load) for ep in entry_points(group=group)]
-    names = {n for n, _, _ in found}
-    for name, value in _source_entry_points(group):
-        if name not in names:
-            found.append((name, value, lambda v=value: _load_value(v)))
-    return found
+    return [(ep.name, ep.value, ep.load) for ep in entry_points(group=group)]
 
 
 def _robot_entry(name: str, obj: Any) -> RobotEntry:
