@@ -280,7 +280,7 @@ SPEED_REPEATS = 3
 
 def measure_speed(scratch: Path) -> dict:
     """``vservo bench`` (the full suite) ``SPEED_REPEATS`` times, and once ``--quick``."""
-    from benchmarks import suite
+    from experiments.benchmarks import suite
 
     runs = []
     for _ in range(SPEED_REPEATS):

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from benchmarks import suite
+from experiments.benchmarks import suite
 
 
 def _leaves(d, prefix=""):
@@ -72,7 +72,7 @@ def test_a_failing_benchmark_run_is_reported():
 
 
 def test_breakdown_lists_every_part():
-    from benchmarks.breakdown import breakdown
+    from experiments.benchmarks.breakdown import breakdown
     rows = breakdown("square", repeats=1)
     assert list(rows) == ["plant", "runner, zero torque", "+ camera, ground truth", "+ camera, rendered and tracked",
                           "ibvs_pid, ground-truth camera", "whole square"]

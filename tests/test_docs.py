@@ -20,7 +20,7 @@ import scipy.signal
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 OUTSIDE = ("DESIGN.md", "../shared", "seeds/")
-CODE_DIRS = ("vsbase", "vservo", "camera", "robots", "experiments", "benchmarks", "tests")
+CODE_DIRS = ("vsbase", "vservo", "camera", "robots", "experiments", "tests")
 
 
 # ----------------------------------------------------------------------------- self-contained, links

@@ -277,7 +277,7 @@ def _cmd_sweep(args) -> int:
 def _cmd_bench(args) -> int:
     if args.json is not None:
         check_output_file(args.json, "--json")  # before importing (and running) anything heavy
-    from benchmarks import suite
+    from experiments.benchmarks import suite
     suite.main(json_path=args.json, quick=args.quick)  # checks --json before measuring anything
     return EXIT_OK
 

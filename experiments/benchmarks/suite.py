@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import bench_camera, bench_control, bench_gym, bench_robots
+from experiments.benchmarks import bench_camera, bench_control, bench_gym, bench_robots
 
 #: issue 7's targets on the 2-core reference machine
 TARGETS = {"square.realtime_factor": (">=", 20.0), "circle.realtime_factor": (">=", 30.0),
@@ -350,6 +350,6 @@ def _jsonable(o):
     raise TypeError(f"{type(o).__name__} is not JSON serialisable")
 
 
-if __name__ == "__main__":   # python -m benchmarks.suite [--quick]  (or: vservo bench)
+if __name__ == "__main__":   # python -m experiments.benchmarks.suite [--quick]  (or: vservo bench)
     import sys
     main(quick="--quick" in sys.argv[1:])

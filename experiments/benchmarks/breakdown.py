@@ -1,4 +1,4 @@
-"""Where a simulated millisecond of an experiment goes: ``python -m benchmarks.breakdown [NAME]``.
+"""Where a simulated millisecond of an experiment goes: ``python -m experiments.benchmarks.breakdown [NAME]``.
 
 Runs the experiment's loop (``duration_s`` 1 s, at its defaults) with parts
 taken out, and prints µs per simulated ms for each, as the minimum over

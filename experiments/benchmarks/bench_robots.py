@@ -1,6 +1,6 @@
 """Speed of the robots: pymunk plant steps and the model terms a controller needs.
 
-Run ``python -m benchmarks.bench_robots``.  Targets (issue 3): a plant step
+Run ``python -m experiments.benchmarks.bench_robots``.  Targets (issue 3): a plant step
 ≤ 30 µs per simulated millisecond (10 substeps of 1e-4 s, 20 iterations,
 error_bias = 0); one evaluation of ``(M, bias, S)`` ≤ 20 µs.  Each figure is
 the median over ``repeats`` timing runs.

@@ -1,6 +1,6 @@
 """Control benchmark: one IBVS-PID update (with S and the torque map) and one CTC update.
 
-``python -m benchmarks.bench_control`` prints a table; :func:`run` returns the
+``python -m experiments.benchmarks.bench_control`` prints a table; :func:`run` returns the
 numbers (median over ``repeats``).  Targets (issue 5): IBVS-PID ≤ 15 µs per
 update including ``S`` and ``(Sᵀ)†u``; CTC ≤ 25 µs.  "stand-in" rows use a
 constant-S / analytic model, so they time the control law alone; the

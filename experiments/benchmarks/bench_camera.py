@@ -1,6 +1,6 @@
 """Camera benchmark: render + track of a 128×128 frame, and tracker throughput on video frames.
 
-``python -m benchmarks.bench_camera`` prints a table; :func:`run` returns the
+``python -m experiments.benchmarks.bench_camera`` prints a table; :func:`run` returns the
 numbers (median of ``repeats``).  Targets (issue 4): render + track ≤ 30 µs
 per 128×128 frame; tracking with the ROI ≥ 2,000 frames/s on 640×480 frames
 from a video, decoding reported separately.
