@@ -274,6 +274,56 @@ def render_plant(d: dict) -> str:
                           for k, v in d["by_substep_ms"].items()])
 
 
+# ----------------------------------------------------------------------------- faults
+FAULT_ROWS = [
+    "vservo run square --set faults.salt_pepper=0.05",
+    "vservo run square --set faults.drop_prob=0.9",
+    "vservo run square --set faults.salt_pepper=0.05 --set controller.invalid_policy=brake",
+    "vservo run square --set duration_s=2 --set faults.occlusion_start_s=0.3 --set faults.occlusion_duration_s=0.3",
+]
+
+
+def measure_faults(scratch: Path) -> dict:
+    from vservo.runlog import RunLog
+
+    rows = []
+    for cmd in FAULT_ROWS:
+        s = run_summary(cmd, scratch)
+        log = RunLog.from_csv(Path(s["_out"]) / "log.csv")
+        travel = float(np.max(np.hypot(log["x_m"] - log["x_m"][0], log["y_m"] - log["y_m"][0])))
+        rows.append({"command": cmd, "_exit_code": s["_exit_code"], "error": (s.get("error") or "").split(":")[0],
+                     "end_s": s["simulated_s"], "travel_m": travel})
+    return {"rows": rows}
+
+
+def render_faults(d: dict) -> str:
+    header = ["command", "exit", "ends", "largest distance from the start [mm]"]
+    return table(header, [[f"`{r['command']}`", str(r["_exit_code"]),
+                           f"{r['error'] or 'completes'} at {sig(r['end_s'], 3)} s",
+                           sig(r["travel_m"] * 1e3, 2)] for r in d["rows"]])
+
+
+# ----------------------------------------------------------------------------- calibration from a recording
+def measure_calibrate(scratch: Path) -> dict:
+    run = scratch / "rec"
+    code, _ = vservo(["run", "square", "--video", "--set", "duration_s=6", "--quiet", "--no-plots",
+                      "--out", str(run)])
+    toml = scratch / "cam.toml"
+    code_cal, text = vservo(["calibrate", str(run / "camera_raw.avi"), str(run / "log.csv"), "--out", str(toml)])
+    from experiments.calibrate import calibrate
+    fit, problems = calibrate(run / "camera_raw.avi", run / "log.csv")
+    return {"_exit_codes": [code, code_cal], "h_px_per_m": fit.h_px_per_m, "theta_deg": fit.theta_deg,
+            "handedness": fit.handedness, "rms_px": fit.rms_px, "n_inliers": fit.n_inliers, "n_pairs": fit.n_pairs,
+            "true_h_px_per_m": 1800.0, "true_theta_deg": 30.0}
+
+
+def render_calibrate(d: dict) -> str:
+    return (f"On a 6 s recording of `vservo run square --video --set duration_s=6`, `vservo calibrate` recovers "
+            f"h = {d['h_px_per_m']:.2f} px/m (true {d['true_h_px_per_m']:g}), θ = {d['theta_deg']:.3f}° "
+            f"(true {d['true_theta_deg']:g}°) and handedness {d['handedness']:+d}, with "
+            f"{d['rms_px']:.3f} px RMS over {d['n_inliers']} of {d['n_pairs']} frames.")
+
+
 # ----------------------------------------------------------------------------- speed (machine-dependent)
 SPEED_REPEATS = 3
 

@@ -42,8 +42,9 @@ examples:
   vservo run square --set controller.k3=0 --set camera.fps=250
   vservo check square --set camera.latency_frames=3
   vservo run circle --set trajectory.period_s=8 --video
-  vservo replay runs/square-*/camera.avi --out runs/replay
-  vservo calibrate runs/square-*/camera_raw.avi runs/square-*/log.csv --out cam.toml
+  vservo run square --video --set duration_s=3 --out runs/recorded
+  vservo calibrate runs/recorded/camera_raw.avi runs/recorded/log.csv --out cam.toml
+  vservo replay runs/recorded/camera_raw.avi --config cam.toml --out runs/replay
   vservo sweep square --grid controller.k3=0,5.73e-8 --grid camera.fps=250,500
 exit codes: 0 ok, 2 invalid input, 3 refused by the stability certificate, 4 run-time fault
   (tracking lost, safety region left, diverged), 130 interrupted (Ctrl-C; the log up to then is kept)
