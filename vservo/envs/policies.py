@@ -32,9 +32,11 @@ class IBVSPIDPolicy:
     configuration.  When more than one frame arrives within a step the law
     sees the latest only.  The law never raises TrackingLost itself: the
     environment's watchdog ends the episode at the same tick.  In force mode
-    under ``controller.invalid_policy = "stop"`` with gravity compensation
-    the environment still adds ``g(q)`` during a gap (the law commands zero
-    torque): use ``action_type = "torque"`` to match the law there.
+    the episode is ``vservo run``'s while the marker is tracked; during a gap
+    the law's blind policies act in joint space (the braking −D·q̇, zero torque
+    under ``"stop"`` where the environment would still add ``g(q)``), which a
+    Cartesian force cannot carry: use ``action_type = "torque"`` to match the
+    law through gaps as well.
 
     Parameters
     ----------

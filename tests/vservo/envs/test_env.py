@@ -64,7 +64,9 @@ def test_observation_is_the_lab_at_the_pause(make_env):
 
 @pytest.mark.parametrize("action_type", ["torque", "force"])
 def test_reference_policy_reproduces_the_runner_exactly(make_env, action_type):
-    sets = {"duration_s": 0.4, "faults.drop_prob": 0.2, "camera.noise_std": 2.0}
+    # torque: through gaps too; force: while tracked (the blind policies brake in joint space, see IBVSPIDPolicy)
+    sets = {"duration_s": 0.4, "camera.noise_std": 2.0, **({"faults.drop_prob": 0.2} if action_type == "torque"
+                                                          else {})}
     env = make_env(action_type=action_type, **sets)
     _, _, term, trunc, _ = _episode(env, IBVSPIDPolicy(env))
     assert trunc and not term
@@ -73,7 +75,8 @@ def test_reference_policy_reproduces_the_runner_exactly(make_env, action_type):
     assert log.n_rows == rlog.n_rows - 1   # the runner's last row: the torque at t = duration, never applied
     for col in log.columns:   # bit-identical: the same loop, the same generator, the same law
         np.testing.assert_array_equal(log[col], rlog[col][:-1], err_msg=col)
-    assert sum(e["kind"] == "marker_lost" for e in env.unwrapped.simulator.result.events) > 3
+    if action_type == "torque":
+        assert sum(e["kind"] == "marker_lost" for e in env.unwrapped.simulator.result.events) > 3
 
 
 def test_reference_policy_reproduces_vservo_run_log_csv(make_env, tmp_path):
@@ -188,7 +191,7 @@ def test_bad_actions_are_refused(make_env):
 def test_agent_step_holds_the_action_over_control_ticks(make_env):
     env = make_env(duration_s=0.1, action_type="torque", agent_dt_s=5e-3)
     obs, info = env.reset(seed=0)
-    a = np.array([0.2, -0.1, 0.05])
+    a = np.array([0.02, -0.01, 0.005])   # small: the robot stays inside its safety region for the 0.1 s
     obs, _, _, _, info = env.step(a)
     assert info["t_s"] == pytest.approx(5e-3)
     log = env.unwrapped.log
