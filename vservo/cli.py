@@ -246,7 +246,7 @@ def _cmd_calibrate(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from vservo.sweep import sweep
+    from vservo.sweep import key_metrics, sweep
 
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers = {args.workers} is not allowed: expected an integer >= 1")
@@ -267,6 +267,9 @@ def _cmd_sweep(args) -> int:
     if stopped:
         n_int = sum(r["state"] == "interrupted" for r in rows)
         text += f"; interrupted: {len(done)} finished, {n_int} interrupted, {stopped - n_int} not run"
+    grid_keys = [item.split("=", 1)[0].strip() for item in args.grid]
+    print("\n".join(console.table(rows, ["point", *grid_keys, "exit_code", "state", *key_metrics(rows)[:4]],
+                                  raw=grid_keys)))
     print(f"{text}; table in {out / 'sweep.csv'}")
     for r in failed:
         print(f"  point {r['point']} ({r['dir']}): {r.get('error')}")

@@ -131,10 +131,13 @@ def summary_lines(summary: dict, keys: Iterable[str] | None = None, indent: str 
     return [f"{indent}{label:<{width}}  {text}" for label, text in rows]
 
 
-def table(rows: Sequence[dict], columns: Sequence[str], indent: str = "  ") -> list[str]:
-    """A small aligned table: a header, a line of units, then one line per row."""
-    plain = ("point", "exit_code", "status")
-    head = [c.replace("_", " ") if c in plain else _parts(c, 1.0)[0] for c in columns]
+def table(rows: Sequence[dict], columns: Sequence[str], indent: str = "  ", raw: Sequence[str] = ()) -> list[str]:
+    """A small aligned table: a header, a line of units, then one line per row.
+
+    Columns in ``raw`` (a sweep's grid keys) keep their key as the header and their values as given.
+    """
+    plain = ("point", "exit_code", "status", "state", *raw)
+    head = [c if c in raw else c.replace("_", " ") if c in plain else _parts(c, 1.0)[0] for c in columns]
     units = ["" if c in plain else (f"[{_parts(c, 1.0)[2]}]" if _parts(c, 1.0)[2] else "") for c in columns]
     # a key a row does not have (a refused point has no metrics): "–"; a key with no value: "never" or "–"
     cells = [["–" if c not in r else str(r[c]) if c in plain or isinstance(r[c], str)

@@ -38,6 +38,7 @@ from vsbase.errors import ParameterError, exit_code_for
 from vsbase.params import parse_assignment
 from vservo import experiment as registry
 from vservo import interrupt
+from vservo.console import round_sig
 from vservo.session import atomic_path, prepare_out_dir
 
 
@@ -118,6 +119,7 @@ def run_point(name: str, point: SweepPoint, sets: tuple[str, ...], config_file: 
                                   echo=lambda s: None)
                 row["exit_code"] = outcome.exit_code
                 row.update(_scalars(outcome.summary))
+                row["_headline"] = [k for k in outcome.summary.get("headline", []) if k in row]
                 if outcome.exit_code == 130:
                     row["state"] = "interrupted"
             except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
@@ -328,15 +330,28 @@ def _dask_result(f, point: SweepPoint) -> dict[str, Any]:
         return row
 
 
+def key_metrics(rows: list[dict[str, Any]]) -> list[str]:
+    """The experiment's headline metrics that the points report (scalars, in the experiment's order)."""
+    return next((r["_headline"] for r in rows if r.get("_headline")), [])
+
+
 def write_sweep_csv(path: Path, rows: list[dict[str, Any]], grid_keys: list[str]) -> None:
-    """One row per point: ``point, dir, <grid keys>, state, exit_code, status, error``, then the metrics.
+    """One row per point: ``point, <grid keys>, exit_code, state, status``, the key metrics, ``error, dir``,
+    then every other scalar of the summaries; floats rounded to 6 significant digits.
 
     Written atomically (a temporary file renamed onto ``path``): a reader never sees a half table.
     """
-    first = ["point", "dir", *grid_keys, "state", "exit_code", "status", "error"]
-    rest = sorted({k for r in rows for k in r} - set(first))
+    first = ["point", *grid_keys, "exit_code", "state", "status", *key_metrics(rows), "error", "dir"]
+    rest = sorted({k for r in rows for k in r if not k.startswith("_")} - set(first))
     with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=first + rest, extrasaction="ignore")
         writer.writeheader()
         for r in rows:
-            writer.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in first + rest})
+            writer.writerow({k: _cell(r.get(k)) for k in first + rest})
+
+
+def _cell(v: Any) -> Any:
+    """A CSV cell: empty for a missing value (None, NaN), floats to 6 significant digits."""
+    if v is None or (isinstance(v, float) and v != v):
+        return ""
+    return round_sig(v)

@@ -262,3 +262,19 @@ def test_sweep_interrupted_in_process_marks_every_point(tmp_path):
     assert [r["state"] for r in table] == ["finished", "interrupted", "not run", "not run"]
     assert (tmp_path / "sw" / table[1]["dir"] / "log.csv").exists()
     assert not (tmp_path / "sw" / table[2]["dir"]).exists()
+
+
+def test_sweep_csv_leads_with_the_grid_exit_state_and_key_metrics_rounded(tmp_path, capsys):
+    from vservo.cli import main
+    out = tmp_path / "sw"
+    assert main(["sweep", "square", "--grid", "camera.rotation_error_deg=10,20", "--set", "duration_s=0.3",
+                 "--no-plots", "--workers", "1", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "point  camera.rotation_error_deg  exit code  state" in printed     # the table of the points
+    head = (out / "sweep.csv").read_text().splitlines()
+    cols = head[0].split(",")
+    assert cols[:5] == ["point", "camera.rotation_error_deg", "exit_code", "state", "status"]
+    assert cols[5:7] == ["rise_time_s", "overshoot_pct"]                      # the experiment's headline
+    row = dict(zip(cols, head[1].split(",")))
+    assert row["camera_planar.theta_deg"] == "30.0"                           # not 29.999999999999993
+    assert row["rise_time_s"] == ""                                           # no segment in 0.3 s: empty
