@@ -17,7 +17,9 @@ be told apart from a true 25 fps.  Only a missing, non-positive or absurd
 from __future__ import annotations
 
 import math
+import os
 import re
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -43,16 +45,32 @@ def natural_key(name: str) -> list:
 
 
 def _quiet(fn):
-    """Call ``fn()`` with OpenCV's own warnings off (our FrameSourceError says what is wrong)."""
+    """Call ``fn()`` with OpenCV's and FFmpeg's own messages off (our FrameSourceError says what is wrong).
+
+    OpenCV's log level covers OpenCV's warnings; FFmpeg writes to the process's
+    standard error itself (``moov atom not found``), so file descriptor 2 is
+    pointed at the null device for the call.
+    """
     log = getattr(getattr(cv2, "utils", None), "logging", None)
-    if log is None:  # pragma: no cover - an OpenCV build without the logging module
-        return fn()
-    level = log.getLogLevel()
-    log.setLogLevel(log.LOG_LEVEL_ERROR)
+    level = log.getLogLevel() if log is not None else None
+    if log is not None:
+        log.setLogLevel(log.LOG_LEVEL_ERROR)
     try:
+        sys.stderr.flush()
+        saved, devnull = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    except OSError:  # pragma: no cover - no file descriptor 2 to silence
+        saved = devnull = None
+    try:
+        if saved is not None:
+            os.dup2(devnull, 2)
         return fn()
     finally:
-        log.setLogLevel(level)
+        if saved is not None:
+            os.dup2(saved, 2)
+            os.close(saved)
+            os.close(devnull)
+        if log is not None:
+            log.setLogLevel(level)
 
 
 def _check_fps(path, fps) -> float:

@@ -280,6 +280,7 @@ FAULT_ROWS = [
     "vservo run square --set faults.drop_prob=0.9",
     "vservo run square --set faults.salt_pepper=0.05 --set controller.invalid_policy=brake",
     "vservo run square --set duration_s=2 --set faults.occlusion_start_s=0.3 --set faults.occlusion_duration_s=0.3",
+    "vservo run square --set duration_s=2 --set faults.occlusion_start_s=0.3 --set faults.occlusion_duration_s=1",
 ]
 
 
@@ -404,7 +405,7 @@ def machine() -> dict:
 
 # ----------------------------------------------------------------------------- the driver
 SECTIONS = {name[len("measure_"):]: fn for name, fn in list(globals().items()) if name.startswith("measure_")}
-_BLOCK = re.compile(r"(<!-- numbers:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(\n<!-- /numbers:(?P=name) -->)", re.S)
+_BLOCK = re.compile(r"<!-- numbers:(?P<name>[\w-]+) -->\n(?P<body>(?:.*?\n)?)<!-- /numbers:(?P=name) -->", re.S)
 
 
 def render(name: str, data: dict) -> str:
@@ -417,12 +418,12 @@ def rewrite(text: str, data: dict) -> str:
         name = m.group("name")
         if name not in data:
             return m.group(0)
-        return m.group(1) + render(name, data) + m.group(4)
+        return f"<!-- numbers:{name} -->\n{render(name, data)}\n<!-- /numbers:{name} -->"
     return _BLOCK.sub(sub, text)
 
 
 def blocks(text: str) -> dict[str, str]:
-    return {m.group("name"): m.group("body") for m in _BLOCK.finditer(text)}
+    return {m.group("name"): m.group("body").removesuffix("\n") for m in _BLOCK.finditer(text)}
 
 
 def measure(names: list[str]) -> dict:
