@@ -48,8 +48,12 @@ napoleon_use_ivar = True
 
 autosummary_generate = True
 autosummary_imported_members = False
+# Every object is documented once, in the module that defines it: a module's ``__all__`` may re-export names
+# from other modules (``vservo.certificate``, ``vservo.envs``, ``vservo.interfaces``), and documenting them again
+# there would give every cross-reference to them two targets.
 autodoc_default_options = {
     "members": True,
+    "ignore-module-all": True,
     "show-inheritance": True,
     "member-order": "bysource",
 }
@@ -62,13 +66,14 @@ html_title = "vservo"
 
 
 # ----------------------------------------------------------------------------- docstring adaptation
-# The docstrings are numpydoc with reStructuredText markup, written for reading in the source.  Three habits of
+# The docstrings are numpydoc with reStructuredText markup, written for reading in the source.  Four habits of
 # that style are not valid reStructuredText; they are adapted here rather than in the code:
 #   * |x| for an absolute value or a norm (reStructuredText reads it as a substitution), outside literals and
 #     math: escaped;
 #   * a section underline shorter than its title: lengthened;
 #   * a paragraph after the last entry of a Parameters/Attributes section (napoleon would read it as a field):
-#     moved under a "Notes" heading.
+#     moved under a "Notes" heading;
+#   * several names on one line of an Attributes section (``a, b : float``): one field per name.
 import re  # noqa: E402
 
 _SPANS = re.compile(r"(``.+?``|:[\w:.-]+:`[^`]*`|`[^`]*`_{0,2})")
@@ -119,8 +124,42 @@ def _adapt(lines: list[str]) -> list[str]:
     return out
 
 
+_NAMES = re.compile(r"^(\w+(?:\s*,\s*\w+)+)(\s*:\s.*)?$")
+
+
+def _split_attribute_names(lines: list[str]) -> list[str]:
+    """``a, b, c : type`` in an Attributes section: one field per name, each with the description.
+
+    napoleon splits such a line in a Parameters section but not in an Attributes section, where Sphinx would
+    read the first name as a type and link the others to every attribute of that name in the project.
+    """
+    out: list[str] = []
+    section = None
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        nxt = lines[i + 1] if i + 1 < len(lines) else ""
+        if line.strip() and _UNDERLINE.match(nxt) and not _UNDERLINE.match(line):
+            section = line.strip().lower()
+        m = _NAMES.match(line) if section == "attributes" else None
+        if m is None:
+            out.append(line)
+            i += 1
+            continue
+        j = i + 1
+        while j < len(lines) and (not lines[j].strip() or _indent(lines[j]) > 0):
+            j += 1
+        while j > i + 1 and not lines[j - 1].strip():   # the blank lines after the description stay once
+            j -= 1
+        for name in re.split(r"\s*,\s*", m.group(1)):
+            out.append(name + (m.group(2) or ""))
+            out.extend(lines[i + 1:j])
+        i = j
+    return out
+
+
 def _process_docstring(app, what, name, obj, options, lines):
-    lines[:] = _adapt(lines)
+    lines[:] = _adapt(_split_attribute_names(lines))
 
 
 def setup(app):

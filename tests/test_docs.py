@@ -49,13 +49,19 @@ def test_docs_point_at_nothing_outside_the_repository():
     assert not hits, "docs/ refers to files outside the repository:\n" + "\n".join(hits)
 
 
-@pytest.mark.xfail(strict=False, reason="the code and the README still cite notes outside the repository "
-                                        "(design-note section numbers); to be rewritten in their own words")
-def test_code_and_readme_point_at_nothing_outside_the_repository():
-    files = [ROOT / "README.md", ROOT / "pyproject.toml"]
+def test_code_points_at_nothing_outside_the_repository():
+    """The code, the tests and pyproject.toml cite the papers by authors and title, never notes outside the clone."""
+    files = [ROOT / "pyproject.toml"]
     for d in CODE_DIRS:
         files += sorted((ROOT / d).rglob("*.py"))
+    assert len(files) > 50, "no code found: the check would pass vacuously"
     hits = _hits(files)
+    assert not hits, f"{len(hits)} references to files outside the repository:\n" + "\n".join(hits)
+
+
+@pytest.mark.xfail(strict=False, reason="the README is being rewritten in its own words")
+def test_readme_points_at_nothing_outside_the_repository():
+    hits = _hits([ROOT / "README.md"])
     assert not hits, f"{len(hits)} references to files outside the repository:\n" + "\n".join(hits)
 
 
@@ -81,20 +87,19 @@ def test_every_relative_link_in_docs_resolves():
 
 
 def test_every_public_module_has_an_api_page():
-    """The API reference lists every public module of the four packages (one line per module)."""
+    """The API reference lists every public module of the five packages (one line per module)."""
     listed = set()
     for md in (DOCS / "api").glob("*.md"):
         listed |= set(re.findall(r"^\s{3}([a-z_][\w.]*)\s*$", md.read_text(encoding="utf-8"), flags=re.M))
     missing = []
-    for pkg in ("vsbase", "vservo", "camera", "robots"):
-        for f in sorted((ROOT / pkg).glob("*.py")):
-            name = pkg if f.stem == "__init__" else f"{pkg}.{f.stem}"
-            if not f.stem.startswith("_") or f.stem == "__init__":
-                if name not in listed:
-                    missing.append(name)
-        for sub in sorted(p for p in (ROOT / pkg).iterdir() if (p / "__init__.py").exists()):
-            if f"{pkg}.{sub.name}" not in listed:
-                missing.append(f"{pkg}.{sub.name}")
+    for pkg in ("vsbase", "vservo", "camera", "robots", "experiments"):
+        for f in sorted((ROOT / pkg).rglob("*.py")):   # modules and subpackages (vservo.envs and its modules)
+            parts = f.relative_to(ROOT).with_suffix("").parts
+            if any(p.startswith("_") for p in parts if p != "__init__"):
+                continue   # private: _name.py, __main__.py, or under a private package
+            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+            if name not in listed:
+                missing.append(name)
     assert not missing, "add these modules to their package's list in docs/api/<package>.md:\n" + "\n".join(missing)
 
 
@@ -387,12 +392,13 @@ def test_three_rrr_S_W_and_kinetic_energy():
     rng = np.random.default_rng(8)
     for dx in ([0.0, 0.0], [0.03, -0.02], [-0.04, 0.04]):
         x = c + np.array(dx)
-        q, al = r.ik(x)
+        q, al = r.ik_arms(x)
+        np.testing.assert_allclose(r.ik(x), q, rtol=0, atol=0)   # ik: the active angles only
         e = lambda t: np.array([math.cos(t), math.sin(t)])
         S_doc = np.array([e(q[i] + al[i]) / (L * math.sin(al[i])) for i in range(3)])
         A_doc = np.array([-(e(q[i]) + e(q[i] + al[i])) / (L * math.sin(al[i])) for i in range(3)])
-        np.testing.assert_allclose(S_doc, _fd_ik(lambda y, q=q: r.ik(y, q_near=q)[0], x), rtol=1e-6, atol=1e-6)
-        np.testing.assert_allclose(A_doc, _fd_ik(lambda y: r.ik(y)[1], x), rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(S_doc, _fd_ik(lambda y, q=q: r.ik(y, q_near=q), x), rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(A_doc, _fd_ik(lambda y: r.ik_arms(y)[1], x), rtol=1e-6, atol=1e-6)
         np.testing.assert_allclose(r.S(q, al), S_doc, rtol=1e-12)
         np.testing.assert_allclose(r.W(x), np.vstack([S_doc, A_doc]), rtol=1e-12, atol=1e-12)
         v = rng.normal(size=2) * 0.1

@@ -245,6 +245,13 @@ class VServoEnv(gym.Env):
         return obs, {"t_s": t, "frames": frames, "events": [], "image_error_px": e}
 
     def step(self, action):
+        """Apply ``action`` for ``agent_dt_s`` and pause at the next control tick (the module docstring).
+
+        Returns
+        -------
+        tuple
+            ``(observation, reward, terminated, truncated, info)``, as the module docstring defines them.
+        """
         if self._done:
             raise gym.error.ResetNeeded("the episode has ended (terminated or truncated): call reset() first")
         self._actor.set(self._check_action(action))
