@@ -189,6 +189,29 @@ def test_lead_filter_ramp_and_the_wrong_sign():
     np.testing.assert_allclose(den, [1.0, 2 * a], rtol=1e-12)
 
 
+def test_lead_filter_start_and_restart():
+    """§3: ξ* = Γ Y0/(1 − Φ) = −a² Y0 and ϑ = 0 at rest for every method; reset() is dlsim's zero state."""
+    from vservo.filters import METHODS, LeadFilter
+    a, T, Y0 = 150.0, 1 / 250, 1.7
+    rng = np.random.default_rng(12)
+    Y = rng.normal(size=(30, 2))
+    for method in METHODS:
+        Phi, Gam, C, D = _table(a, T, method)
+        assert Gam / (1 - Phi) == pytest.approx(-a * a, rel=1e-12)
+        assert D == pytest.approx(a * a * C, rel=1e-12)
+        f = LeadFilter(a, T, method)
+        f.reset([Y0, -Y0])
+        np.testing.assert_allclose(f.state, [-a * a * Y0, a * a * Y0], rtol=1e-12)
+        assert f.update([Y0, -Y0]) == pytest.approx([0.0, 0.0], abs=1e-9 * a * a)
+        f.reset()
+        out = np.array([f.update(y) for y in Y])
+        sys_d = (np.array([[Phi]]), np.array([[Gam]]), np.array([[C]]), np.array([[D]]), T)
+        for ch in range(2):
+            _, ref, _ = scipy.signal.dlsim(sys_d, Y[:, ch], x0=[0.0])
+            np.testing.assert_allclose(out[:, ch], ref[:, 0], rtol=1e-10, atol=1e-9)
+        assert out[0, 0] == pytest.approx(D * Y[0, 0], rel=1e-12)   # from the zero state: a step of D·Y
+
+
 # ----------------------------------------------------------------------------- §4 torque map
 
 
@@ -214,6 +237,44 @@ def test_pseudo_inverse_torque_map():
     u = np.array([0.3, -1.2])
     np.testing.assert_allclose(np.linalg.pinv(S.T) @ u, fb.jacobian(q).T @ u, rtol=1e-10)   # Jᵀ u
     assert not np.allclose(np.linalg.pinv(S) @ u, fb.jacobian(q).T @ u, rtol=1e-3)         # pinv(S) is not it
+
+
+def test_exact_and_damped_torque_map():
+    """§4: exact for any full-rank S, singular raises; damped = Σ σ/(σ² + λ²) u_i v_iᵀ u, ‖τ‖ ≤ ‖u‖/(2λ)."""
+    from vsbase.errors import SingularConfiguration
+    from vservo.torque_map import torque_map, torque_map_info
+    rng = np.random.default_rng(13)
+    for _ in range(20):
+        U, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        V, _ = np.linalg.qr(rng.normal(size=(2, 2)))
+        u = rng.normal(size=2)
+        # full rank, cond(S) up to 1e4 (ten times the safety region's bound): the exact map, not damped.  (The 2×2
+        # normal equations lose cond² ε in Sᵀτ = u: 2e-8 at cond 1e4, 2 % at 1e7, while τ stays within 1e-8 of lstsq.)
+        S = U[:, :2] @ np.diag([10.0, 10.0 * 10 ** rng.uniform(-4, -1)]) @ V.T
+        ref = np.linalg.lstsq(S.T, u, rcond=None)[0]
+        info = torque_map_info(S, u)
+        assert not info.damped
+        np.testing.assert_allclose(S.T @ info.tau, u, rtol=1e-6, atol=1e-7 * np.abs(u).max())
+        np.testing.assert_allclose(info.tau, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+        sig = np.array([10.0, rng.uniform(0.0, 2.0)])
+        S = U[:, :2] @ np.diag(sig) @ V.T
+        eps = 2.0 * 10 ** rng.uniform(0, 0.3)          # above σ_min: damped
+        lam2 = eps ** 2 - sig[1] ** 2
+        svd_form = sum(sig[i] / (sig[i] ** 2 + lam2) * U[:, i] * (V[:, i] @ u) for i in range(2))
+        info = torque_map_info(S, u, damping_threshold=eps)
+        assert info.damped and info.sigma_min == pytest.approx(sig[1], rel=1e-9, abs=1e-12)
+        np.testing.assert_allclose(info.tau, S @ np.linalg.solve(S.T @ S + lam2 * np.eye(2), u), rtol=1e-9)
+        np.testing.assert_allclose(info.tau, svd_form, rtol=1e-9, atol=1e-12)
+        assert np.linalg.norm(info.tau) <= np.linalg.norm(u) / (2 * math.sqrt(lam2)) * (1 + 1e-12)
+        S_at = U[:, :2] @ np.diag([10.0, eps * (1 + 1e-9)]) @ V.T   # continuous at σ_min = ε
+        np.testing.assert_allclose(torque_map(S_at, u, damping_threshold=eps),
+                                   torque_map(U[:, :2] @ np.diag([10.0, eps * (1 - 1e-9)]) @ V.T, u,
+                                              damping_threshold=eps), rtol=1e-6)
+    S0 = np.outer([1.0, 2.0, -1.0], [0.6, 0.8])         # rank 1
+    with pytest.raises(SingularConfiguration):
+        torque_map(S0, [1.0, 0.0])
+    tau = torque_map(S0, [1.0, 0.0], damping_threshold=1.0)   # damped: bounded even for a singular S
+    assert np.all(np.isfinite(tau)) and np.linalg.norm(tau) <= 1.0 / 2.0 * (1 + 1e-12)
 
 
 # ----------------------------------------------------------------------------- §5 Lyapunov, stability boundary
@@ -333,6 +394,62 @@ def test_exact_continuous_stability_boundary():
     assert n_stable > 150 and n_unstable > 150   # both sides sampled
 
 
+def test_boundary_against_the_certificate_functions():
+    """§5: p(s) is characteristic_polynomial and det(sI − A); continuous_stable and the h threshold agree."""
+    from vservo.certificate_lyapunov import (characteristic_polynomial, closed_loop_matrix, continuous_h_threshold,
+                                             continuous_stable)
+    from vservo.ibvs import IBVSPIDGains
+    rng = np.random.default_rng(14)
+    for i in range(300):
+        a, k1, k2, k3, h, lam = _random_gains(rng, k3_zero=(i % 5 == 0))
+        if i % 3 == 1:
+            k3 = 2 * a ** 3 * k2 * rng.uniform(0.0, 2.0)
+        g = h * a * a / lam
+        p = ([1.0, 2 * a, g * (k1 + a * a * k2), g * (2 * a * k1 + k3), 2 * a * g * k3] if k3 > 0
+             else [1.0, 2 * a, g * (k1 + a * a * k2), 2 * a * g * k1])
+        np.testing.assert_allclose(characteristic_polynomial(a, k1, k2, k3, h, lam), p, rtol=1e-12)
+        np.testing.assert_allclose(np.poly(closed_loop_matrix(a, k1, k2, k3, h, lam)), p, rtol=1e-8,
+                                   atol=1e-9 * max(p))
+        assert continuous_stable(a, k1, k2, k3, h, lam) == _doc_boundary(a, k1, k2, k3, h, lam)
+        if 0 < k3 < 2 * a ** 3 * k2:
+            h_min = 8 * a * k3 * lam / ((2 * a * k1 + k3) * (2 * a ** 3 * k2 - k3))
+            assert continuous_h_threshold(IBVSPIDGains(a, k1, k2, k3), lam) == pytest.approx(h_min, rel=1e-12)
+            assert _doc_boundary(a, k1, k2, k3, 1.01 * h_min, lam) and not _doc_boundary(a, k1, k2, k3,
+                                                                                          0.99 * h_min, lam)
+
+
+def test_lyapunov_conditions_certify_about_a_third_of_the_stable_plane():
+    """§5: at h = 1800 px/m, λ ∈ [0.211, 0.245] kg, k1, k2 ÷/× 100 (21 × 21): about 34 % of the stable points."""
+    from vservo.certificate_lyapunov import continuous_stable, lyapunov_certifies, lyapunov_share_of_stable_plane
+    from vservo.ibvs import IBVSPIDGains
+    paper = IBVSPIDGains()
+    lm, lM, h = 0.2108, 0.2447, 1800.0
+    share, n_stable = lyapunov_share_of_stable_plane(paper, h, lm, lM, n=21)
+    assert n_stable > 0.9 * 21 * 21        # "nearly all of it stable"
+    assert share == pytest.approx(0.34, abs=0.01)
+    for k1 in np.geomspace(paper.k1 / 100, paper.k1 * 100, 9):   # sufficient: certified ⇒ stable
+        for k2 in np.geomspace(paper.k2 / 100, paper.k2 * 100, 9):
+            g = IBVSPIDGains(paper.a, float(k1), float(k2), paper.k3)
+            if lyapunov_certifies(g, h, lm, lM):
+                assert all(continuous_stable(g.a, g.k1, g.k2, g.k3, h, lam) for lam in (lm, lM))
+
+
+# ----------------------------------------------------------------------------- §6 the sampled-data loop
+
+
+@pytest.mark.parametrize("n_e,K", [(0, 3), (20, 1), (20, 3), (20, 5), (7, 4), (30, 7)])
+def test_blur_sample_ticks(n_e, K):
+    """t_j = c − n_e + round(j n_e/(K − 1)), clamped at 0, merged; their mean is mid-exposure when K − 1 | n_e."""
+    from vservo.timing import Schedule
+    dt = 1e-4
+    s = Schedule(dt, 1e-3, 1.0, 40 * dt, n_e * dt, 0.0, K)
+    for c in (0, 5, 40, 400):
+        doc = [c] if n_e == 0 or K == 1 else sorted({max(0, c - n_e + round(j * n_e / (K - 1))) for j in range(K)})
+        assert s.sample_ticks(c) == doc
+        if c >= n_e and K > 1 and n_e % (K - 1) == 0:
+            assert np.mean(s.sample_ticks(c)) == pytest.approx(c - n_e / 2)
+
+
 def test_computed_torque_error_dynamics():
     """s³ + Kv s² + Kp s + Ki is Hurwitz iff Kp, Kv > 0 and 0 ≤ Ki < Kv Kp (docs/theory.md §9)."""
     rng = np.random.default_rng(9)
@@ -409,3 +526,86 @@ def test_three_rrr_S_W_and_kinetic_energy():
             qd = np.array([S_doc[i] @ v, A_doc[i] @ v])
             ke += 0.5 * qd @ Mb @ qd
         assert 0.5 * v @ r.task_mass_matrix(x) @ v == pytest.approx(ke, rel=1e-12)
+
+
+# ----------------------------------------------------------------------------- §11 plants, §12 tracker
+
+
+def test_chipmunk_order_and_the_leapfrog_readout():
+    """§11: pymunk drifts with the old velocity, then kicks; y + h/2·v is the leapfrog (DKD) state."""
+    import pymunk
+    space = pymunk.Space()
+    body = pymunk.Body(2.0, 1.0)
+    space.add(body)
+    body.position, body.velocity = (0.1, -0.2), (0.3, 0.5)
+    h, f = 1e-3 / 3, (0.4, -1.0)
+    body.force = f
+    space.step(h)
+    np.testing.assert_allclose(tuple(body.position), (0.1 + h * 0.3, -0.2 + h * 0.5), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(tuple(body.velocity), (0.3 + h * f[0] / 2.0, 0.5 + h * f[1] / 2.0), atol=1e-15)
+
+    def acc(x):
+        return -9.0 * math.sin(x) - 0.5 * x ** 3
+
+    rng = np.random.default_rng(15)
+    hs = rng.uniform(1e-4, 4e-4, 200)
+    x, v = 0.8, -0.3                        # leapfrog, full steps
+    y, w = x - hs[0] / 2 * v, v            # Chipmunk, positions h/2 behind
+    for k, hk in enumerate(hs):
+        xm = x + hk / 2 * v
+        v = v + hk * acc(xm)
+        x = xm + hk / 2 * v
+        y = y + hk * w
+        w = w + hk * acc(y)
+        assert y + hk / 2 * w == pytest.approx(x, rel=1e-12, abs=1e-14)   # the readout
+        if k + 1 < len(hs):
+            y = y + (hk - hs[k + 1]) / 2 * w   # the plant re-drifts to the next substep's half
+    x0, v0, a = 0.2, 0.7, -3.0              # constant acceleration: the readout exact, y lags by h/2·v
+    h, n = 1e-3 / 3, 30
+    y, w = x0 - h / 2 * v0, v0
+    for _ in range(n):
+        y, w = y + h * w, w + h * a
+    t = n * h
+    assert y + h / 2 * w == pytest.approx(x0 + v0 * t + a * t * t / 2, rel=1e-12)
+    assert abs(y - (x0 + v0 * t + a * t * t / 2)) == pytest.approx(h / 2 * abs(w), rel=1e-9)
+
+
+def _shape_compactness(mask) -> float:
+    m = cv2.moments(mask.astype(np.uint8), binaryImage=True)
+    return 2 * math.pi * (m["mu20"] + m["mu02"]) / m["m00"] ** 2
+
+
+def test_marker_compactness():
+    """§12: c = 2π(μ20 + μ02)/A is 1 for a disc, (a² + b²)/(2ab) for an ellipse, 1.5 for two touching discs."""
+    yy, xx = np.mgrid[0:400, 0:400].astype(float)
+    r = 40.0
+    assert _shape_compactness((xx - 200) ** 2 + (yy - 200) ** 2 <= r * r) == pytest.approx(1.0, rel=2e-3)
+    for a, b in ((80.0, 40.0), (60.0, 20.0)):
+        c = _shape_compactness(((xx - 200) / a) ** 2 + ((yy - 200) / b) ** 2 <= 1.0)
+        assert c == pytest.approx((a * a + b * b) / (2 * a * b), rel=1e-2)   # rasterised: 0.6 % at b = 20 px
+    assert (80 ** 2 + 40 ** 2) / (2 * 80 * 40) == 1.25
+    two = ((xx - 200 + r) ** 2 + (yy - 200) ** 2 <= r * r) | ((xx - 200 - r) ** 2 + (yy - 200) ** 2 <= r * r)
+    assert _shape_compactness(two) == pytest.approx(1.5, rel=3e-3)
+
+
+@pytest.mark.parametrize("handedness", [-1, 1])
+def test_planar_calibration_recovers_the_model(handedness):
+    """§12: [[a, −b], [b, a]] F X + t with h = √(a² + b²), θ = atan2(b, a), O = (h R F)⁻¹ (C_i − t)."""
+    from camera.calibrate import fit_planar_camera
+    h, theta, O, C = 1800.0, 0.3, np.array([0.02, -0.01]), np.array([64.0, 60.0])
+    F = np.diag([1.0, float(handedness)])
+    rng = np.random.default_rng(16)
+    X = rng.uniform(-0.03, 0.03, (60, 2))
+    Xi = (X - O) @ (h * _rot(theta) @ F).T + C
+    a, b = h * math.cos(theta), h * math.sin(theta)
+    t = C - h * _rot(theta) @ F @ O
+    np.testing.assert_allclose((X @ F.T) @ np.array([[a, -b], [b, a]]).T + t, Xi, atol=1e-9)
+    M, _ = cv2.estimateAffinePartial2D((X @ F.T).reshape(-1, 1, 2), Xi.reshape(-1, 1, 2))
+    np.testing.assert_allclose(M, np.column_stack([[a, b], [-b, a], t]), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.solve(h * _rot(theta) @ F, C - t), O, atol=1e-12)
+    fit = fit_planar_camera(X, Xi, c_px=tuple(C))
+    assert fit.handedness == handedness and fit.n_inliers == len(X)
+    # OpenCV's refinement stops at about 1e-8 relative
+    assert fit.h_px_per_m == pytest.approx(h, rel=1e-6) and fit.theta_rad == pytest.approx(theta, abs=1e-6)
+    np.testing.assert_allclose(fit.O_W_m, O, atol=1e-7)
+    assert fit.rms_px < 1e-6
