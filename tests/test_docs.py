@@ -396,8 +396,12 @@ def test_exact_continuous_stability_boundary():
 
 def test_boundary_against_the_certificate_functions():
     """§5: p(s) is characteristic_polynomial and det(sI − A); continuous_stable and the h threshold agree."""
-    from vservo.certificate_lyapunov import (characteristic_polynomial, closed_loop_matrix, continuous_h_threshold,
-                                             continuous_stable)
+    from vservo.certificate_lyapunov import (
+        characteristic_polynomial,
+        closed_loop_matrix,
+        continuous_h_threshold,
+        continuous_stable,
+    )
     from vservo.ibvs import IBVSPIDGains
     rng = np.random.default_rng(14)
     for i in range(300):
