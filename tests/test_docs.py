@@ -613,3 +613,76 @@ def test_planar_calibration_recovers_the_model(handedness):
     assert fit.h_px_per_m == pytest.approx(h, rel=1e-6) and fit.theta_rad == pytest.approx(theta, abs=1e-6)
     np.testing.assert_allclose(fit.O_W_m, O, atol=1e-7)
     assert fit.rms_px < 1e-6
+
+
+# ----------------------------------------------------------------------------- §10 lost marker
+
+
+class _FixedS:
+    """A robot model with a constant S (3×2) [rad/m]: the law's torques are then the documented ones exactly."""
+
+    n_active = 3
+
+    def __init__(self, S):
+        self.S = np.asarray(S, dtype=float)
+
+    def actuation_jacobian(self, q):
+        return self.S
+
+    def gravity(self, q):
+        return np.zeros(3)
+
+
+@pytest.mark.parametrize("policy", ["hold", "decay", "brake", "stop"])
+def test_lost_marker_policies_and_the_fade_in(policy):
+    """§10: the torque table while blind, N consecutive valid frames to re-acquire, φ = 1 − (1 − φ_r)e^{−(t−t_r)/τ_d}
+    after."""
+    from vsbase.measurement import Measurement
+    from vsbase.planar import PlanarCamera
+    from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
+    from vservo.references import ConstantReference
+    S = np.array([[8.0, 1.0], [-3.0, 9.0], [-5.0, -7.0]])
+    gains = IBVSPIDGains()
+    opts = IBVSPIDOptions(invalid_policy=policy, reacquire_frames=3, decay_tau_s=0.02)
+    D, tau_d, a2 = opts.brake_damping_Nms_per_rad, opts.decay_tau_s, gains.a ** 2
+    ctrl = IBVSPID(gains, _FixedS(S), PlanarCamera(h_px_per_m=1800.0, handedness=1), ConstantReference((60.0, 64.0)),
+                   control_dt_s=1e-3, frame_period_s=4e-3, options=opts)
+    cols = {c: i for i, c in enumerate(ctrl.log_columns)}
+    pinv = S @ np.linalg.inv(S.T @ S)
+    qd = np.array([0.3, -0.2, 0.1])
+    frames = {k * 4: (50.0 + 0.5 * k, 70.0 - 0.3 * k) for k in range(12)}   # ticks → marker [px]
+    invalid = {12, 16}                                                          # two invalid frames
+    u_gap = t_blind = t_r = phi_r = None
+    for tick in range(45):
+        t = tick * 1e-3
+        if tick in frames:
+            ok = tick not in invalid
+            ctrl.measure(t, Measurement(t, np.array(frames[tick] if ok else (np.nan, np.nan)), ok))
+            if not ok and t_blind is None:
+                t_blind = t
+            if tick == 28:   # the third consecutive valid frame after the gap (20, 24, 28)
+                assert ctrl.tracking
+                t_r, phi_r = t, math.exp(-(t - t_blind) / tau_d)   # the weight the blind period reached
+            elif 12 <= tick < 28:
+                assert not ctrl.tracking
+        tau = ctrl.step(t, np.zeros(3), qd)
+        log = ctrl.log_values()
+        u_log = np.array([log[cols["ux_N"]], log[cols["uy_N"]]])
+        Y = np.array([log[cols["Y1_px"]], log[cols["Y2_px"]]])
+        vt = np.array([log[cols["vt1"]], log[cols["vt2"]]])
+        I = np.array([log[cols["intY1_px_s"]], log[cols["intY2_px_s"]]])
+        law = gains.k1 * a2 * Y + gains.k2 * a2 * vt + gains.k3 * a2 * I
+        if tick == 11:
+            u_gap = u_log
+        if 12 <= tick < 28:   # blind
+            tb = t - t_blind
+            expected = {"hold": pinv @ (math.exp(-tb / tau_d) * law) - D * qd,
+                        "decay": pinv @ (math.exp(-tb / tau_d) * u_gap) - D * qd,
+                        "brake": -D * qd, "stop": np.zeros(3)}[policy]
+            np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-12)
+        elif tick >= 28:       # re-acquired: the force fades in, the brake fades out
+            phi = 1.0 - (1.0 - phi_r) * math.exp(-(t - t_r) / tau_d)
+            np.testing.assert_allclose(u_log, phi * law, rtol=1e-9, atol=1e-15)
+            np.testing.assert_allclose(tau, pinv @ (phi * law) - (1 - phi) * D * qd, rtol=1e-9, atol=1e-12)
+        else:
+            np.testing.assert_allclose(tau, pinv @ law, rtol=1e-9, atol=1e-15)
