@@ -9,8 +9,11 @@ round-off, and ``τ`` is the minimum-norm solution of ``Sᵀ τ = u`` — what
 
 Exact by default
 ----------------
-For every full-rank S the map is the exact ``S (SᵀS)⁻¹ u``, whatever its
-condition number.  S is *singular* when ``σ_min ≤ m·ε_mach·σ_max`` (numpy's
+For every full-rank S the map is ``S (SᵀS)⁻¹ u``, with no switch to an
+approximation at any condition number.  It solves the 2×2 normal equations in
+closed form, so its round-off grows as cond(S)²: within 1e-8 N·m of
+``numpy.linalg.lstsq`` up to cond(S) = 1e4 (the experiments refuse paths beyond
+cond(S) = 1e3).  S is *singular* when ``σ_min ≤ m·ε_mach·σ_max`` (numpy's
 ``matrix_rank`` tolerance, ``ε_mach`` = 2.2e-16) or S = 0; then, without
 damping, :class:`vsbase.errors.SingularConfiguration` is raised (never NaNs).
 
