@@ -59,7 +59,6 @@ def test_code_points_at_nothing_outside_the_repository():
     assert not hits, f"{len(hits)} references to files outside the repository:\n" + "\n".join(hits)
 
 
-@pytest.mark.xfail(strict=False, reason="the README is being rewritten in its own words")
 def test_readme_points_at_nothing_outside_the_repository():
     hits = _hits([ROOT / "README.md"])
     assert not hits, f"{len(hits)} references to files outside the repository:\n" + "\n".join(hits)
