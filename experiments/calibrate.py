@@ -17,7 +17,6 @@ as a TOML of the configuration keys ``[camera] scale_px_per_m, rotation_deg``
 from __future__ import annotations
 
 import csv
-import math
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +25,7 @@ from camera import Tracker, TrackerParams, open_source, read_features_csv, track
 from camera.calibrate import PlanarFit, fit_planar_camera, fit_problems
 from vsbase.errors import ParameterError
 from vsbase.params import from_mapping, parse_assignment
+from vservo.session import check_output_file, write_text_atomic
 
 __all__ = ["joint_log_positions", "calibrate", "calibration_toml"]
 
@@ -148,15 +148,13 @@ def report(fit: PlanarFit) -> str:
 
 def main(args) -> int:
     """``vservo calibrate`` (the parsed arguments of :mod:`vservo.cli`); returns the exit code."""
+    out = check_output_file(args.out, "--out")   # before the video is tracked
     fit, problems = calibrate(args.recording, args.joint_log, robot=args.robot, time_offset_s=args.time_offset_s,
                               tracker_sets=args.sets, fps=args.fps, threshold_px=args.threshold_px)
     print(f"planar camera from {args.recording} and {args.joint_log}:")
     print(report(fit))
     if problems:
         raise ParameterError("calibration refused: " + "; ".join(problems))
-    out = Path(args.out)
-    if not out.parent.is_dir():
-        raise ParameterError(f"--out = {str(out)!r} is not allowed: the directory {str(out.parent)!r} does not exist")
-    out.write_text(calibration_toml(fit, str(args.recording)))
+    write_text_atomic(out, calibration_toml(fit, str(args.recording)))
     print(f"written {out} (use it with --config)")
-    return 0 if math.isfinite(fit.rms_px) else 2
+    return 0

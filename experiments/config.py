@@ -285,6 +285,9 @@ class IBVSConfig:
     ``lost_timeout_s`` [s], ``reacquire_frames`` (consecutive valid frames that end a
     gap) and ``brake_damping_Nms_per_rad`` (the joint damping while blind): what the
     law does without a valid measurement (the fault policies of :mod:`vservo.ibvs`).
+    ``damping_threshold`` ε [rad/m] (the units of S): the torque map is damped only
+    where σ_min(S) < ε (the log's ``sigma_min_S`` column shows where; default 0: the
+    exact minimum-norm map everywhere, :mod:`vservo.torque_map`).
     ``law`` names the registered controller (:mod:`vservo.registry`): another law
     brings its own table.
     """
@@ -302,6 +305,7 @@ class IBVSConfig:
     decay_tau_s: float = 0.05
     reacquire_frames: int = 3
     brake_damping_Nms_per_rad: float = 0.2
+    damping_threshold: float = 0.0
     discretization: str = "zoh_mean"
 
     def __post_init__(self) -> None:
@@ -314,6 +318,7 @@ class IBVSConfig:
         check_range("controller.decay_tau_s", self.decay_tau_s, 0.0, MAX_DURATION_S, lo_open=True)
         check_int("controller.reacquire_frames", self.reacquire_frames, 1)
         check_nonnegative("controller.brake_damping_Nms_per_rad", self.brake_damping_Nms_per_rad)
+        check_nonnegative("controller.damping_threshold", self.damping_threshold)
         check_choice("controller.discretization", self.discretization, METHODS)
 
 

@@ -35,6 +35,7 @@ class IBVSPIDComponent(ControllerComponent):
                                  lost_timeout_s=c.lost_timeout_s, decay_tau_s=c.decay_tau_s,
                                  reacquire_frames=c.reacquire_frames,
                                  brake_damping_Nms_per_rad=c.brake_damping_Nms_per_rad,
+                                 damping_threshold=c.damping_threshold,
                                  anti_windup=c.anti_windup, tau_max_Nm=tuple(ctx.tau_max_Nm),
                                  gravity_compensation=c.gravity_compensation)
         return IBVSPID(_gains(c), ctx.model, ctx.camera_estimate, ctx.reference, control_dt_s=ctx.control_dt_s,

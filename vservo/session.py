@@ -307,5 +307,7 @@ def _write_results(exp: Experiment, cfg: Any, setup: Setup, result: RunResult, o
     write_json(out / "summary.json", summary)
     if err is not None and not isinstance(err, VServoError):
         raise err
-    code = exit_code_for(err)
+    # an error during the run is a run-time fault (exit 4), even one that means bad input when raised at
+    # configure time (UnreachablePoint, a ParameterError): the configuration was accepted
+    code = EXIT_FAULT if isinstance(err, ParameterError) else exit_code_for(err)
     return Outcome(code, summary, out, result)

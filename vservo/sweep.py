@@ -184,7 +184,7 @@ def sweep(name: str, grid_items: Sequence[str], out_root: str | Path, *, sets: S
     token = uuid.uuid4().hex
     args = [(name, p, tuple(sets), config_file, uncertified, plots, token) for p in points]
     table = _Table(out / "sweep.csv", points, [k for k, _ in grid])
-    table.write("pending")
+    table.write("not run")   # until a point is done; a crash leaves its true state
     try:
         if scheduler:
             _run_dask(scheduler, args, table, token)
@@ -210,7 +210,7 @@ class _Table:
     def add(self, row: dict[str, Any]) -> None:
         self.by_point[row["point"]] = row
         _progress(len(self.by_point), len(self.points), self.t0)
-        self.write("pending")
+        self.write("not run")
 
     def missing(self) -> list[SweepPoint]:
         return [p for p in self.points if p.index not in self.by_point]
