@@ -325,6 +325,26 @@ def render_calibrate(d: dict) -> str:
             f"{d['rms_px']:.3f} px RMS over {d['n_inliers']} of {d['n_pairs']} frames.")
 
 
+# ----------------------------------------------------------------------------- the README's figures
+FIGURES = {"square": ("vservo run square", ("image_trajectory.png", "features.png")),
+           "circle": ("vservo run circle", ("joint_errors.png", "torques.png"))}
+
+
+def measure_figures(scratch: Path) -> dict:
+    """Run the commands with their plots and copy the README's PNGs into docs/figures/ (no README block)."""
+    import shutil
+
+    files = []
+    for prefix, (cmd, names) in FIGURES.items():
+        out = scratch / prefix
+        vservo(cmd.split()[1:] + ["--quiet", "--out", str(out)])
+        for name in names:
+            dest = ROOT / "docs" / "figures" / f"{prefix}_{name}"
+            shutil.copyfile(out / name, dest)
+            files.append(str(dest.relative_to(ROOT)))
+    return {"files": files}
+
+
 # ----------------------------------------------------------------------------- speed (machine-dependent)
 SPEED_REPEATS = 3
 
@@ -410,6 +430,10 @@ _BLOCK = re.compile(r"<!-- numbers:(?P<name>[\w-]+) -->\n(?P<body>(?:.*?\n)?)<!-
 
 def render(name: str, data: dict) -> str:
     return globals()[f"render_{name}"](data[name])
+
+
+def render_figures(d: dict) -> str:
+    return ""
 
 
 def rewrite(text: str, data: dict) -> str:

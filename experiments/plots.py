@@ -37,11 +37,12 @@ _PREFIXES = ((1.0, ""), (1e-3, "m"), (1e-6, "µ"), (1e-9, "n"))
 
 
 def scaled(values, unit: str) -> tuple[float, str]:
-    """The factor and unit label that show ``values`` (in ``unit``) with 1–3 integer digits.
+    """The factor and unit label that show ``values`` (in ``unit``) with a peak between 0.1 and 100.
 
-    ``scaled([0.0004, -0.0007], "rad")`` is ``(1e3, "mrad")``: multiply the data by
-    the factor and label the axis with the unit.  Values of 1 or more, an empty or
-    all-zero array, and non-finite values keep the SI unit.
+    ``scaled([0.0004, -0.00075], "rad")`` is ``(1e3, "mrad")`` (a peak of 0.75 mrad);
+    ``scaled([6e-5], "m")`` is ``(1e6, "µm")``.  Multiply the data by the factor and
+    label the axis with the unit.  Values of 0.1 or more, an empty or all-zero
+    array, and non-finite values keep the SI unit.
     """
     a = np.asarray(values, dtype=float)
     a = a[np.isfinite(a)]
@@ -49,7 +50,7 @@ def scaled(values, unit: str) -> tuple[float, str]:
     if peak == 0.0:
         return 1.0, unit
     for factor, prefix in _PREFIXES:
-        if peak >= factor:
+        if peak >= 0.1 * factor:
             return 1.0 / factor, prefix + unit
     factor, prefix = _PREFIXES[-1]
     return 1.0 / factor, prefix + unit

@@ -12,7 +12,8 @@ from vservo.runlog import RunLog
 
 
 @pytest.mark.parametrize(("values", "unit", "factor", "label"), [
-    ([0.0004, -0.00075], "rad", 1e6, "µrad"),
+    ([0.0004, -0.00075], "rad", 1e3, "mrad"),
+    ([4e-5, -7.5e-5], "rad", 1e6, "µrad"),
     ([0.014, 0.002], "rad", 1e3, "mrad"),
     ([6e-5], "m", 1e6, "µm"),
     ([1.7, -0.3], "N·m", 1.0, "N·m"),
@@ -24,7 +25,7 @@ def test_scaled_units(values, unit, factor, label):
     assert lab == label
     assert k == pytest.approx(factor)
     peak = k * np.nanmax(np.abs(values))
-    assert peak == 0.0 or 1.0 <= peak < 1000.0
+    assert peak == 0.0 or 0.1 <= peak < 100.0
 
 
 def _log(n=2, T=200):
