@@ -240,7 +240,16 @@ def measure_check(scratch: Path) -> dict:
                      "exit_codes": verdicts})
     default = vservo(["check", "square", "--set", "camera.rotation_error_deg=40"])[0]
     beyond = vservo(["check", "square", "--set", "camera.rotation_error_deg=40.5"])[0]
-    return {"rows": rows, "rotation_error_deg": {"40": default, "40.5": beyond}}
+    from vservo import experiment as registry
+
+    exp = registry.get("square")
+    info = exp.certificate(exp.resolve_config(None, [])).info
+    refused = exp.certificate(exp.resolve_config(None, ["camera.fps=250", "camera.latency_frames=2"]))
+    return {"rows": rows, "rotation_error_deg": {"40": default, "40.5": beyond},
+            "h_min_lyapunov_px_per_m": info["h_min_lyapunov_px_per_m"],
+            "h_min_paper_worst_case_px_per_m": info["h_min_paper_worst_case_px_per_m"],
+            "lyapunov_share_of_stable_plane": info["lyapunov_share_of_stable_plane"],
+            "rho_250fps_2frames": refused.condition("sampled_data_stable").value}
 
 
 def render_check(d: dict) -> str:
@@ -252,7 +261,17 @@ def render_check(d: dict) -> str:
         iso = ", ".join(f"{x * 1e3:.1f} ms ({1 / x:.1f} frames/s)" for x in r["isolated_periods_s"]) or "none"
         codes = ", ".join(f"{k}: {v}" for k, v in r["exit_codes"].items())
         rows.append([str(r["latency_frames"]), f"{p * 1e3:.1f} ms (from {1 / p:.1f} frames/s)", iso, codes])
-    return table(header, rows)
+    rot = d["rotation_error_deg"]
+    return (f"With the paper's gains the Lyapunov conditions need h ≥ {d['h_min_lyapunov_px_per_m']:.0f} px/m for "
+            f"the 3-RRR's square region ({d['h_min_paper_worst_case_px_per_m']:.0f} px/m in the paper's cruder "
+            f"worst-case form), which is why the default camera has h = 1800 px/m; around the paper's gains they "
+            f"certify {100 * d['lyapunov_share_of_stable_plane']:.0f} % of the stable k1 × k2 plane (k1, k2 ÷/× 100). "
+            "What `vservo check square --set camera.fps=F --set camera.latency_frames=L` certifies at that scale "
+            "(with the 1 ms exposure of 3 samples; stability is not monotonic in the frame period, so some longer "
+            "periods pass again):\n\n" + table(header, rows) +
+            f"\n\nAt 250 frames/s with 2 frames of latency the sampled loop's spectral radius is "
+            f"{d['rho_250fps_2frames']:.3f} (refused). At 500 frames/s with one frame of latency a camera rotation "
+            f"error of 40° gives exit {rot['40']} and 40.5° exit {rot['40.5']}.")
 
 
 # ----------------------------------------------------------------------------- plant accuracy
