@@ -4,10 +4,22 @@
 (:mod:`vservo.loop`), the controllers and the experiments see only these
 protocols.  Each protocol lists the members a component must provide,
 including the plain-float members the runner and the laws call at every
-control tick (``state_lists``, ``p_WE_xy``, ``actuation_rows``,
-``gravity_floats``): they return the same numbers as their numpy
-counterparts (``q``/``qd``, ``p_WE``, ``actuation_jacobian``, ``gravity``),
-as Python floats, without building arrays.
+control tick: they return the same numbers as their numpy counterparts, as
+Python floats, without building arrays, and they are called directly (a
+component that lacks one does not meet its contract):
+
+* :class:`Plant`: ``state_lists`` (``q``/``qd``) and ``p_WE_xy`` (``p_WE``), read
+  by the runner at every tick;
+* :class:`RobotModel`: ``actuation_rows`` (``actuation_jacobian``), called by the
+  Cartesian laws (IBVS-PID, the environments' force action) at every tick, and
+  ``gravity_floats`` (``gravity``), called when gravity compensation is on.
+
+One member is optional: a two-joint :class:`RobotModel` may provide
+``ctc_terms(q, qd) → (M00, M01, M11, b0, b1)``, the mass matrix and the bias
+``C·qd + g`` as five floats.  The rule is plain: :class:`vservo.ctc.ComputedTorque`
+uses ``ctc_terms`` when the model has the attribute (``getattr``, decided once at
+construction), else ``mass_matrix``/``bias``; :func:`check_robot` checks it
+against them when it is there.
 
 The checkers (:func:`check_robot`, :func:`check_plant`, :func:`check_sensor`,
 :func:`check_controller`) are the public conformance test, in the spirit of
@@ -75,10 +87,12 @@ class Plant(Protocol):
     def p_WE(self) -> np.ndarray: ...        # (2,) true end-effector position [m]
 
     def state_lists(self) -> tuple[list[float], list[float]]:
-        """``(q, qd)`` as two lists of ``n_active`` floats [rad], [rad/s]: the values of :attr:`q`, :attr:`qd`."""
+        """``(q, qd)`` as two lists of ``n_active`` floats [rad], [rad/s]: the values of :attr:`q`, :attr:`qd`.
+
+        What the runner reads at every control tick (required)."""
 
     def p_WE_xy(self) -> tuple[float, float]:
-        """:attr:`p_WE` as two floats ``(x, y)`` [m]."""
+        """:attr:`p_WE` as two floats ``(x, y)`` [m] (required: the runner's log and blur samples read it)."""
 
     def loop_gap_m(self) -> float:
         """Largest loop-closure gap [m] (0 for a serial or analytic plant)."""
@@ -109,7 +123,7 @@ class RobotModel(Protocol):
         """``S = ∂q/∂X`` (n_active, 2) [rad/m]."""
 
     def actuation_rows(self, q: Sequence[float]) -> list[tuple[float, float]]:
-        """:meth:`actuation_jacobian` as ``n_active`` rows of two floats."""
+        """:meth:`actuation_jacobian` as ``n_active`` rows of two floats (called by the Cartesian laws every tick)."""
 
     def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
         """Joint-space inertia (n_active, n_active) [kg·m²]."""
@@ -121,7 +135,7 @@ class RobotModel(Protocol):
         """Gravity torques (n_active,) [N·m] (what gravity compensation adds)."""
 
     def gravity_floats(self, q: Sequence[float]) -> Sequence[float]:
-        """:meth:`gravity` as ``n_active`` floats."""
+        """:meth:`gravity` as ``n_active`` floats (called by the laws when gravity compensation is on)."""
 
     def task_mass_matrix(self, p_WE: Sequence[float]) -> np.ndarray:
         """``Λ(X)`` (2, 2) [kg], symmetric positive definite."""
@@ -243,7 +257,8 @@ def check_robot(model: Any, *, physics_dt_s: float = 1e-4, step_m: float = 1e-6,
     * ``S = actuation_jacobian(q)`` against central differences of ``ik``,
       ``(ik(X + h e_j) − ik(X − h e_j)) / 2h`` with ``h = step_m`` [m], to 1e-5 relative;
     * ``actuation_rows`` equals ``actuation_jacobian`` and ``gravity_floats`` equals
-      ``gravity`` (1e-12 relative);
+      ``gravity`` (1e-12 relative); the optional ``ctc_terms``, when present, equals
+      ``mass_matrix`` and ``bias`` (1e-12 relative);
     * ``mass_matrix`` symmetric, ``task_mass_matrix`` symmetric positive definite;
     * the plant built by ``plant(physics_dt_s=...)`` passes :func:`check_plant`
       started at ``home()``, and its ``p_WE`` there is ``fk(home())`` within 1e-6 m.
@@ -284,7 +299,16 @@ def check_robot(model: Any, *, physics_dt_s: float = 1e-4, step_m: float = 1e-6,
                1e-12 * max(1.0, float(np.max(np.abs(g)))), "gravity")
         M = _array(model, "mass_matrix", model.mass_matrix(q), (n, n))
         _close(model, "mass_matrix", M, M.T, 1e-9 * max(1e-12, float(np.max(np.abs(M)))), "its transpose")
-        _array(model, "bias", model.bias(q, np.full(n, 0.1)), (n,))
+        qd = np.full(n, 0.1)
+        b = _array(model, "bias", model.bias(q, qd), (n,))
+        terms = getattr(model, "ctc_terms", None)
+        if terms is not None:
+            if n != 2:
+                raise _fail(model, "ctc_terms", terms, "no ctc_terms unless n_active = 2 (it is a two-joint form)")
+            t = _array(model, "ctc_terms", terms(q, qd), (5,))
+            _close(model, "ctc_terms", t, [M[0, 0], M[0, 1], M[1, 1], b[0], b[1]],
+                   1e-12 * max(1.0, float(np.max(np.abs(M))), float(np.max(np.abs(b)))),
+                   "(M00, M01, M11, b0, b1) of mass_matrix and bias")
         L = _array(model, "task_mass_matrix", model.task_mass_matrix(p), (2, 2))
         symmetric = np.allclose(L, L.T, rtol=0.0, atol=1e-9 * float(np.max(np.abs(L))))
         if not (symmetric and np.all(np.linalg.eigvalsh(0.5 * (L + L.T)) > 0)):

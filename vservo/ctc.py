@@ -37,7 +37,6 @@ import numpy as np
 
 from vsbase.errors import ParameterError
 from vsbase.params import check_nonnegative, check_positive
-from vservo.loop import fast_method
 
 FD_STEP_S = 1e-5
 PRECOMPUTE_MAX = 200_000   #: periodic tables up to this many ticks are filled at configure time
@@ -237,8 +236,9 @@ class ComputedTorque(_JointTracker):
         if not isinstance(gains, CTCGains):
             raise ParameterError(f"gains = {gains!r} is not allowed: expected CTCGains")
         self.gains = gains
-        # the plain-float path for a two-joint model with ctc_terms (robots.five_bar)
-        self._terms = fast_method(model, "ctc_terms", "mass_matrix", "bias")
+        # the optional RobotModel member ctc_terms (two joints, plain floats: robots.five_bar) when the model
+        # has one, else mass_matrix/bias; decided here, once
+        self._terms = getattr(model, "ctc_terms", None)
         super().__init__(model, desired, control_dt_s)
 
     def step(self, t_s: float, q, qd) -> np.ndarray:

@@ -92,7 +92,6 @@ from vsbase.measurement import Measurement
 from vsbase.params import check_choice, check_int, check_nonnegative, check_positive
 from vsbase.planar import PlanarCamera
 from vservo.filters import DEFAULT_METHOD, METHODS, LeadFilter
-from vservo.loop import fast_method
 from vservo.torque_map import DEFAULT_DAMPING_THRESHOLD, torque_map_rows
 
 POLICIES = ("hold", "decay", "stop", "brake")
@@ -250,11 +249,9 @@ class IBVSPID:
         self._g1, self._g2, self._g3 = gains.k1 * a2, gains.k2 * a2, gains.k3 * a2
         self.filter = LeadFilter(gains.a, self.frame_period_s, options.discretization)
         self._tau_max = tuple(float(t) for t in options.tau_max_Nm)
-        # plain-float fast paths of the robot model when it has them (robots.three_rrr, five_bar)
-        self._rows = fast_method(model, "actuation_rows", "actuation_jacobian") or (
-            lambda q: np.asarray(self.model.actuation_jacobian(q), dtype=float).tolist())
-        self._gravity = fast_method(model, "gravity_floats", "gravity") or (
-            lambda q: [float(g) for g in np.asarray(self.model.gravity(q), dtype=float)])
+        # the model's plain-float members (RobotModel contract); gravity_floats only with gravity compensation
+        self._rows = model.actuation_rows
+        self._gravity = model.gravity_floats if options.gravity_compensation else None
         self.reset()
 
     # ------------------------------------------------------------------ protocol

@@ -384,35 +384,9 @@ class Simulator:
                          frames_delivered=self.frames_delivered, finished=self.finished)
 
 
-def fast_method(obj, fast: str, *slow: str):
-    """``obj.<fast>`` if it can stand in for the ``slow`` attributes, else None.
-
-    A plain-float fast path (``state_lists`` for ``q``/``qd``, ``actuation_rows`` for
-    ``actuation_jacobian`` ...) is used only when the class that defines it also
-    provides (itself or from a base) every slow attribute: a subclass, proxy or
-    instance that overrides a slow attribute gets the slow path it changed.
-    """
-    def owner(name):
-        return next((k for k in type(obj).__mro__ if name in vars(k)), None)
-    f = owner(fast)
-    if f is None or any(n in getattr(obj, "__dict__", {}) for n in (fast, *slow)):
-        return None
-    for name in slow:
-        o = owner(name)
-        if o is None or not issubclass(f, o):
-            return None
-    return getattr(obj, fast)
-
-
 def _all_finite(values: list) -> bool:
     # a finite sum means finite terms (an inf or NaN term makes it inf or NaN); else check each
     return math.isfinite(sum(values)) or all(math.isfinite(v) for v in values)
-
-
-def _xy_reader(plant: Plant) -> Callable[[], tuple]:
-    """``() → (x, y)`` of the end-effector: the plant's float fast path if it has one."""
-    fast = fast_method(plant, "p_WE_xy", "p_WE")
-    return fast or (lambda: tuple(np.asarray(plant.p_WE, dtype=float).tolist()))
 
 
 class _Camera:
@@ -429,7 +403,7 @@ class _Camera:
                  rng: np.random.Generator, n_jitter: int, result: RunResult, frame_sink: FrameSink | None):
         self.sensor, self.controller, self.sched = sensor, controller, sched
         self.rng, self.n_jitter, self.result, self.frame_sink = rng, n_jitter, result, frame_sink
-        self.xy = _xy_reader(plant)
+        self.xy = plant.p_WE_xy
         self.Nf, self.Nl = sched.n_frame, sched.n_latency
         self.held = [math.nan, math.nan, 0.0, math.nan]
         self.arrivals: deque[tuple[int, Measurement]] = deque()
@@ -516,9 +490,8 @@ class _Control:
         self.limits = [(-m, m) for m in np.broadcast_to(self.tau_max, (n,)).tolist()]
         self.n = n
         self.n_gap = max(1, round(options.gap_check_period_s / options.control_dt_s))
-        self.xy = _xy_reader(plant)
-        self.state = fast_method(plant, "state_lists", "q", "qd") or (
-            lambda: (np.asarray(plant.q, dtype=float).tolist(), np.asarray(plant.qd, dtype=float).tolist()))
+        self.xy = plant.p_WE_xy
+        self.state = plant.state_lists
         self.tau = np.zeros(n)
         self.was_saturated = False
         self.q = self.qd = self.q_m = self.qd_m = None

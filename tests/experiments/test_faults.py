@@ -165,6 +165,10 @@ class _NaNPlant(_Proxy):
         q = self._inner.q
         return q * np.nan if self._inner.t_s >= self.t_fail - 1e-12 else q
 
+    def state_lists(self):   # what the runner reads (the Plant contract: the values of q, qd)
+        q, qd = self._inner.state_lists()
+        return ([x * float("nan") for x in q] if self._inner.t_s >= self.t_fail - 1e-12 else q), qd
+
 
 class _SingularController(_Proxy):
     """The control law meets a singularity (SingularConfiguration from the model) at its ``n``-th step."""

@@ -36,6 +36,9 @@ class PointMassModel:
     def actuation_jacobian(self, q):
         return np.eye(2)
 
+    def actuation_rows(self, q):   # the contract's plain-float form of actuation_jacobian, which the law calls
+        return [[1.0, 0.0], [0.0, 1.0]]
+
     def task_mass_matrix(self, p):
         return MASS_KG * np.eye(2)
 

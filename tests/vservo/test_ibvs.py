@@ -26,6 +26,9 @@ class PointMassRobot:
     def actuation_jacobian(self, q):
         return self.S
 
+    def actuation_rows(self, q):   # the contract's plain-float form of actuation_jacobian, which the law calls
+        return self.S.tolist()
+
     def task_mass_matrix(self, p):
         return self.M
 
@@ -34,6 +37,9 @@ class PointMassRobot:
 
     def gravity(self, q):
         return self.g
+
+    def gravity_floats(self, q):
+        return self.g.tolist()
 
 
 def simulate(ctrl, robot, cam, *, Tc=1e-3, Tf=1e-3, latency=0.0, T=3.0, x0=(0.01, -0.005),

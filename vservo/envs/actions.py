@@ -16,7 +16,6 @@ import numpy as np
 from vsbase.errors import ParameterError, TrackingLost
 from vsbase.measurement import Measurement
 from vsbase.params import check_choice, check_int, check_positive
-from vservo.loop import fast_method
 from vservo.torque_map import DEFAULT_DAMPING_THRESHOLD, torque_map_rows
 
 __all__ = ["ACTION_TYPES", "ExternalAction"]
@@ -76,10 +75,9 @@ class ExternalAction:
         self.damping_threshold = damping_threshold
         self.log_columns = ("ux_N", "uy_N") if self._force else ()
         if self._force:
-            self._rows = fast_method(model, "actuation_rows", "actuation_jacobian") or (
-                lambda q: np.asarray(model.actuation_jacobian(q), dtype=float).tolist())
-            self._gravity = fast_method(model, "gravity_floats", "gravity") or (
-                lambda q: [float(g) for g in np.asarray(model.gravity(q), dtype=float)])
+            # the model's plain-float members (RobotModel contract); gravity_floats only with compensation
+            self._rows = model.actuation_rows
+            self._gravity = model.gravity_floats if self.gravity_compensation else None
         self.reset()
 
     @property
