@@ -43,9 +43,11 @@ from vsbase.errors import ParameterError, SingularConfiguration, UnreachablePoin
 from vsbase.params import check_choice, check_finite, check_nonnegative, check_positive, check_range
 from vservo import registry
 from vservo.ctc import EXPERIMENTAL_GAINS, SIMULATION_GAINS, DesiredJointMotion
+from vservo.encoders import VELOCITY_MODES
 from vservo.experiment import Experiment, Setup
 from vservo.loop import LoopOptions, RunResult
 from vservo.references import CartesianCircle, CartesianCircleParams
+from vservo.safety import conditioning, well_conditioned
 
 #: the seed's simulation figures (Figs. 8–10), shown beside ours
 PAPER = {"max_joint_error_rad": 0.014, "max_joint_velocity_error_rad_s": 0.008, "max_abs_torque_Nm": 0.4}
@@ -147,7 +149,7 @@ class CircleConfig:
         if self.trajectory.period_s < 20 * self.control_dt_s:
             raise ParameterError(f"trajectory.period_s = {self.trajectory.period_s!r} is not allowed: expected "
                                  f">= 20 control periods (20 × control_dt_s = {20 * self.control_dt_s:g} s)")
-        check_choice("encoder_velocity", self.encoder_velocity, ("difference", "true"))
+        check_choice("encoder_velocity", self.encoder_velocity, VELOCITY_MODES)
 
 
 def _circle(tr: TrajectoryConfig) -> CartesianCircle:
@@ -217,12 +219,11 @@ class CircleExperiment(Experiment):
         for k in range(n):
             p = circle.sample(k * circle.params.period_s / n)[0]
             try:
-                q = model.ik(p)
-                cond = float(np.linalg.cond(model.actuation_jacobian(q)))
+                cond = conditioning(model, p)
             except (UnreachablePoint, SingularConfiguration) as exc:
                 raise ParameterError(f"{key} is not allowed: the circle reaches ({p[0]:.4f}, {p[1]:.4f}) m, "
                                      f"which the five-bar cannot use: {exc}") from None
-            if not math.isfinite(cond) or cond > 1e3:
+            if not well_conditioned(cond):
                 raise ParameterError(f"{key} is not allowed: the circle passes ({p[0]:.4f}, {p[1]:.4f}) m, "
                                      f"too close to a singularity (cond(J⁻¹) = {cond:.3g} > 1e3)")
 

@@ -99,7 +99,7 @@ from vsbase.params import (
 )
 from vservo import registry
 from vservo.filters import METHODS
-from vservo.ibvs import POLICIES
+from vservo.ibvs import POLICIES, IBVSPIDGains, IBVSPIDOptions
 from vservo.references import SquareWaveParams, SquareWaveReference
 
 #: longest run [s] (the log is preallocated: 1 h at 1 kHz is about 1 GB)
@@ -287,18 +287,19 @@ class IBVSConfig:
     (:mod:`vservo.registry`): another law brings its own table.
     """
 
+    # the gains and the law's options default to vservo.ibvs's (IBVSPIDGains, IBVSPIDOptions: one source)
     law: str = "ibvs_pid"
-    a: float = 150.0
-    k1: float = 3.863e-6
-    k2: float = 9.66e-9
-    k3: float = 5.73e-8
+    a: float = IBVSPIDGains.a
+    k1: float = IBVSPIDGains.k1
+    k2: float = IBVSPIDGains.k2
+    k3: float = IBVSPIDGains.k3
     integral: bool = True
-    anti_windup: bool = True
-    gravity_compensation: bool = False
-    invalid_policy: str = "hold"
-    lost_timeout_s: float = 0.5
-    decay_tau_s: float = 0.05
-    discretization: str = "zoh_mean"
+    anti_windup: bool = True           #: on in the experiments (the law's own default is off)
+    gravity_compensation: bool = IBVSPIDOptions.gravity_compensation
+    invalid_policy: str = IBVSPIDOptions.invalid_policy
+    lost_timeout_s: float = IBVSPIDOptions.lost_timeout_s
+    decay_tau_s: float = IBVSPIDOptions.decay_tau_s
+    discretization: str = IBVSPIDOptions.discretization
 
     def __post_init__(self) -> None:
         check_law(self.law)

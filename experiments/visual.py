@@ -29,11 +29,12 @@ from experiments.config import (
 from experiments.metrics import square_metrics
 from experiments.scene import CameraVideo, SceneSensor, estimate_of, make_camera, make_sensor
 from robots import FiveBarParams, ThreeRRRParams
-from vsbase.errors import ConfigurationRefused, ParameterError, SingularConfiguration, UnreachablePoint
+from vsbase.errors import ParameterError, SingularConfiguration, UnreachablePoint
 from vservo import registry
 from vservo.experiment import Experiment, Setup
+from vservo.ibvs import check_handedness
 from vservo.loop import LoopOptions, RunResult
-from vservo.safety import SafetyRegion, check_workspace
+from vservo.safety import SafetyRegion, check_workspace, conditioning, well_conditioned
 from vservo.timing import Schedule
 
 #: the runner's and the camera's bare names → the configuration keys that set them
@@ -98,13 +99,11 @@ def check_reference(model, cam_cfg: CameraConfig, img_pts: np.ndarray, world_pts
     scale = f"camera.scale_px_per_m = {cam_cfg.scale_px_per_m!r}"
     for p in world_pts:
         try:
-            q = model.ik(p)
-            S = model.actuation_jacobian(q)
+            cond = conditioning(model, p)
         except (UnreachablePoint, SingularConfiguration) as exc:
             raise ParameterError(f"{key} is not allowed with {scale}: the reference asks for the point "
                                  f"({p[0]:.4f}, {p[1]:.4f}) m, which the {model.name} cannot use: {exc}") from None
-        cond = float(np.linalg.cond(S))
-        if not math.isfinite(cond) or cond > 1e3:
+        if not well_conditioned(cond):
             raise ParameterError(f"{key} is not allowed with {scale}: the reference asks for the point "
                                  f"({p[0]:.4f}, {p[1]:.4f}) m, too close to a singularity of the "
                                  f"{model.name} (cond(S) = {cond:.3g} > 1e3)")
@@ -191,11 +190,8 @@ class SquareExperiment(Experiment):
                   f"control_dt_s = {cfg.control_dt_s!r}")
         with config_keys({}, f"{timing}: the stability certificate cannot analyse this timing"):
             cert = law.certificate(cfg.controller, ctx)
-        if est.handedness != true_planar.handedness:  # never run, even --uncertified: it always diverges
-            raise ConfigurationRefused(
-                f"camera.handedness_error = true: the controller assumes image handedness {est.handedness} "
-                f"but the camera's is {true_planar.handedness}; with a mirrored R̂ the IBVS loop diverges for "
-                "every rotation estimate (docs/theory.md, handedness)", certificate=cert)
+        # never run, even --uncertified: it always diverges
+        check_handedness(est, true_planar, key="camera.handedness_error = true", certificate=cert)
         ctrl = law.build(cfg.controller, ctx)
         with config_keys(_KEYS, "camera/faults"):
             sensor = make_sensor(cam, cfg.camera, cfg.faults)

@@ -32,6 +32,7 @@ overwrites mass.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -39,8 +40,10 @@ import numpy as np
 import pymunk
 
 from robots import chipmunk_loop
+from vsbase.encoder_counts import quantize
 from vsbase.errors import ParameterError, SimulationDiverged
 from vsbase.params import check_finite, check_int, check_nonnegative, check_positive
+from vsbase.saturation import clip_torques
 
 _F64 = np.dtype(np.float64)
 #: use the compiled loops of :mod:`robots.chipmunk_loop` when they work (False: the public API only)
@@ -394,8 +397,7 @@ class PymunkPlant:
                                  "torques [N·m]")
         if self._space is None:
             raise ParameterError("the plant is closed: call reset() before step()")
-        m = self._tau_clip
-        held = [m if t > m else (-m if t < -m else t) for t in taus]
+        held = clip_torques(taus, itertools.repeat(self._tau_clip))
         eb, elx, ely = self._ee
         self._after_step = advance_api(self._space, self._active, held, self._bodies, lead, h, k, self._friction,
                                        self._b, self._c, self._ws, self._memory, self._disturbed, self._fx,
@@ -433,7 +435,7 @@ class PymunkPlant:
 
     def read_encoders(self) -> np.ndarray:
         """Quantised active angles: ``res · round(q / res)`` [rad] (exact when ``res = 0``)."""
-        return _quantise(self.q, self.encoder_resolution_rad)
+        return quantize(self.q, self.encoder_resolution_rad)
 
     @property
     def p_WE(self) -> np.ndarray:
@@ -483,8 +485,3 @@ class PymunkPlant:
         return e
 
 
-def _quantise(x: np.ndarray, res: np.ndarray) -> np.ndarray:
-    out = x.copy()
-    m = res > 0
-    out[m] = np.round(x[m] / res[m]) * res[m]
-    return out

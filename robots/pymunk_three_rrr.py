@@ -15,7 +15,8 @@ import numpy as np
 
 from robots import three_rrr_dynamics as td
 from robots.planar_geometry import floats
-from robots.pymunk_common import PlantOptions, PymunkPlant, _quantise, link_body, place_link
+from robots.pymunk_common import PlantOptions, PymunkPlant, link_body, place_link
+from vsbase.encoder_counts import quantize
 from vsbase.errors import ParameterError
 
 __all__ = ["ThreeRRRPlant"]
@@ -107,7 +108,7 @@ class ThreeRRRPlant(PymunkPlant):
 
     def read_passive_encoders(self) -> np.ndarray:
         """Quantised passive angles (4096-count absolute encoders) [rad]."""
-        return _quantise(self.q_passive, self.encoder_resolution_rad)
+        return quantize(self.q_passive, self.encoder_resolution_rad)
 
     def link_segments(self) -> np.ndarray:
         """Current link endpoints of proximal 1–3 then distal 1–3 [m], shape (6, 2, 2)."""

@@ -23,7 +23,7 @@ from vservo.certificate_lyapunov import (
 )
 from vservo.certificate_sampled import decay_time_s, hyperperiod_s, loop_monodromy, spectral_radius
 from vservo.certificate_types import Analysis, ASearch, Condition, LoopContext, SampledDetails
-from vservo.ibvs import IBVSPIDGains
+from vservo.ibvs import IBVSPIDGains, same_handedness
 
 __all__ = ["N_GRID", "N_BISECT", "MAX_SEARCH_POINTS", "sampled_radii", "evaluate", "analysis", "search_a"]
 
@@ -62,7 +62,7 @@ def evaluate(gains: IBVSPIDGains, ctx: LoopContext) -> tuple[Condition, ...]:
         Condition("velocity_gain_bound", "algebraic", a * a * k2, k1, ">", a * a * k2 > k1, "N·s²/px",
                   "a²·k2 > k1: the velocity block of −dV/dt is positive"),
         Condition("handedness", "camera", ctx.estimate_camera.handedness, ctx.true_camera.handedness, "==",
-                  ctx.estimate_camera.handedness == ctx.true_camera.handedness, "",
+                  same_handedness(ctx.estimate_camera, ctx.true_camera), "",
                   "the estimate's image handedness F equals the camera's (else the loop diverges for every "
                   "rotation estimate)"),
     ]

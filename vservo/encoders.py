@@ -1,48 +1,27 @@
 """Encoder readout: quantisation and the velocity the controller sees.
 
 One implementation on plain floats (a control tick has 2–3 joints, where numpy
-would cost more than the arithmetic); :func:`quantize` and
-:meth:`EncoderReader.read` accept arrays and sequences and return arrays.
+would cost more than the arithmetic); :meth:`EncoderReader.read` accepts arrays
+and sequences and returns arrays.  The quantisation rule itself lives in
+:mod:`vsbase.encoder_counts` (shared with the plants' encoder readouts) and is
+re-exported here.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from vsbase.encoder_counts import quantize, quantize_floats
 from vsbase.errors import ParameterError
+from vsbase.params import check_choice
 
-__all__ = ["EncoderReader", "quantize", "quantize_floats"]
+__all__ = ["EncoderReader", "VELOCITY_MODES", "quantize", "quantize_floats"]
 
-
-def quantize_floats(q, resolution) -> list[float]:
-    """``round(q_i / r_i) · r_i`` per joint on plain floats (``r_i = 0``: ideal encoder) [rad] (or [m]).
-
-    Round half to even (as ``numpy.round``); a reading of zero counts keeps the sign of ``q_i``
-    (``-0.0`` for a small negative angle, as ``numpy.round(q/r)·r`` gives).
-    """
-    return [(round(v / r) * r or math.copysign(0.0, v) * r) if r > 0.0 else float(v)
-            for v, r in zip(q, resolution)]
+VELOCITY_MODES = ("difference", "true")   #: the encoder velocity estimates (:class:`EncoderReader`)
 
 
 def _floats(x) -> list[float]:
     return x if type(x) is list else (x.tolist() if type(x) is np.ndarray else [float(v) for v in x])
-
-
-def quantize(q, resolution) -> np.ndarray:
-    """Round ``q`` to whole encoder counts, ``round(q / r) · r`` (``r = 0``: ideal encoder).
-
-    Parameters
-    ----------
-    q : array_like, shape (n,)
-        True joint positions [rad] (or [m]).
-    resolution : array_like, shape (n,) or scalar
-        One count [rad], 0 where the encoder is ideal.
-    """
-    q = np.asarray(q, dtype=float)
-    r = np.broadcast_to(np.asarray(resolution, dtype=float), q.shape)
-    return np.array(quantize_floats(q.ravel().tolist(), r.ravel().tolist())).reshape(q.shape)
 
 
 class EncoderReader:
@@ -62,9 +41,7 @@ class EncoderReader:
     """
 
     def __init__(self, resolution, control_dt_s: float, velocity: str = "difference"):
-        if velocity not in ("difference", "true"):
-            raise ParameterError(
-                f"encoder_velocity = {velocity!r} is not allowed: expected 'difference' or 'true'")
+        check_choice("encoder_velocity", velocity, VELOCITY_MODES)
         self.resolution = np.asarray(resolution, dtype=float)
         self.control_dt_s = control_dt_s
         self.velocity = velocity

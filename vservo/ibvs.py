@@ -91,6 +91,7 @@ from vsbase.errors import ConfigurationRefused, ParameterError, TrackingLost
 from vsbase.measurement import Measurement
 from vsbase.params import check_choice, check_int, check_nonnegative, check_positive
 from vsbase.planar import PlanarCamera
+from vsbase.saturation import clip_torques
 from vservo.filters import DEFAULT_METHOD, METHODS, LeadFilter
 from vservo.torque_map import DEFAULT_DAMPING_THRESHOLD, torque_map_rows
 
@@ -186,14 +187,50 @@ class IBVSPIDOptions:
             raise ParameterError("anti_windup = True is not allowed without tau_max_Nm (the torque limits)")
 
 
-def check_handedness(estimate: PlanarCamera, true_camera: PlanarCamera) -> None:
-    """Refuse an estimate whose image handedness differs from the camera's."""
-    if estimate.handedness != true_camera.handedness:
+def lost_too_long(t_s: float, since_s: float, lost_timeout_s: float) -> bool:
+    """The lost-marker watchdog: blind at ``t_s`` [s] for longer than ``lost_timeout_s`` [s] since ``since_s``.
+
+    ``t_s − since_s > lost_timeout_s`` with a 1e-9 s allowance for the float
+    control grid (a timeout that is a whole number of ticks fires on that tick,
+    not one early).  ``since_s`` is the last valid frame (or the first tick when
+    there has been none).  Used by :class:`IBVSPID` and by the environments'
+    :class:`vservo.envs.ExternalAction`.
+    """
+    return t_s - since_s > lost_timeout_s + 1e-9
+
+
+def same_handedness(estimate: PlanarCamera, true_camera: PlanarCamera) -> bool:
+    """The handedness rule: the estimate's image handedness ``F̂`` equals the camera's ``F``.
+
+    With a mirrored ``R̂ = R(θ̂)F̂`` the IBVS loop diverges for every rotation
+    estimate, so a mismatch is refused (:func:`check_handedness`) and is a failed
+    condition of the certificate (:mod:`vservo.certificate_search`).
+    """
+    return estimate.handedness == true_camera.handedness
+
+
+def check_handedness(estimate: PlanarCamera, true_camera: PlanarCamera, *, key: str | None = None,
+                     certificate: object | None = None) -> None:
+    """Refuse an estimate whose image handedness differs from the camera's (:func:`same_handedness`).
+
+    Parameters
+    ----------
+    key : str, optional
+        The configuration setting that asked for the mismatch, put first in the message
+        (``"camera.handedness_error = true"``).
+    certificate : optional
+        The certificate computed for the run, carried by the error (the report shows it).
+
+    Raises
+    ------
+    ConfigurationRefused
+    """
+    if not same_handedness(estimate, true_camera):
         raise ConfigurationRefused(
-            f"camera estimate handedness = {estimate.handedness} differs from the camera's "
-            f"{true_camera.handedness}: with a mirrored R̂ the IBVS loop diverges for every rotation "
+            f"{key + ': ' if key else ''}camera estimate handedness = {estimate.handedness} differs from the "
+            f"camera's {true_camera.handedness}: with a mirrored R̂ the IBVS loop diverges for every rotation "
             "estimate (the image handedness F enters R̂ = R(θ̂)F̂); give the controller an estimate with the "
-            "camera's handedness")
+            "camera's handedness", certificate=certificate)
 
 
 class IBVSPID:
@@ -354,10 +391,8 @@ class IBVSPID:
             if opts.gravity_compensation:
                 tau = [t + gi for t, gi in zip(tau, self._gravity(q))]
             if opts.anti_windup and self._I is not I_prev:  # the total torque is what saturates
-                for t, tm in zip(tau, self._tau_max):
-                    if abs(t) > tm:
-                        self._I = I_prev
-                        break
+                if clip_torques(tau, self._tau_max) != tau:
+                    self._I = I_prev
             self._u_last = (ux, uy)
             self._log = (ref[0], ref[1], Y1, Y2, vt[0], vt[1], self._I[0], self._I[1], ux, uy, smin,
                          float(damped), 0.0 if self._invalid_since is not None else 1.0, 1.0)
@@ -382,7 +417,7 @@ class IBVSPID:
         opts = self.options
         policy = opts.invalid_policy
         since = self._t0 if self._clock0 is None else self._clock0
-        if t_s - since > opts.lost_timeout_s + 1e-9:
+        if lost_too_long(t_s, since, opts.lost_timeout_s):
             self.lost = True
             self.lost_reason = (f"tracking not re-established for {t_s - since:.3f} s (lost_timeout_s = "
                                 f"{opts.lost_timeout_s} s, reacquire_frames = {opts.reacquire_frames})")

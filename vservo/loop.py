@@ -31,7 +31,8 @@ import numpy as np
 
 from vsbase.errors import ParameterError, RunInterrupted, SimulationDiverged
 from vsbase.params import check_choice, check_multiple, check_nonnegative, check_positive
-from vservo.encoders import EncoderReader
+from vsbase.saturation import clip_torques
+from vservo.encoders import VELOCITY_MODES, EncoderReader
 from vservo.interfaces import Controller, Measurement, Plant, Sensor
 from vservo.progress import Progress
 from vservo.runlog import RunLog
@@ -80,7 +81,7 @@ class LoopOptions:
     def __post_init__(self) -> None:
         check_positive("duration_s", self.duration_s)
         check_positive("control_dt_s", self.control_dt_s)
-        check_choice("encoder_velocity", self.encoder_velocity, ("difference", "true"))
+        check_choice("encoder_velocity", self.encoder_velocity, VELOCITY_MODES)
         check_positive("max_loop_gap_m", self.max_loop_gap_m)
         check_positive("gap_check_period_s", self.gap_check_period_s)
         check_nonnegative("latency_jitter_s", self.latency_jitter_s)
@@ -487,7 +488,7 @@ class _Control:
         res = plant.encoder_resolution_rad if options.quantize_encoders else np.zeros(n)
         self.encoders = EncoderReader(res, options.control_dt_s, options.encoder_velocity)
         self.tau_max = np.asarray(plant.tau_max_Nm, dtype=float)
-        self.limits = [(-m, m) for m in np.broadcast_to(self.tau_max, (n,)).tolist()]
+        self.limits = np.broadcast_to(self.tau_max, (n,)).tolist()
         self.n = n
         self.n_gap = max(1, round(options.gap_check_period_s / options.control_dt_s))
         self.xy = plant.p_WE_xy
@@ -545,6 +546,6 @@ class _Control:
         cmd = tau_cmd.tolist()
         if not _all_finite(cmd):
             raise SimulationDiverged(f"controller commanded non-finite torque {tau_cmd} at t = {t:.4f} s")
-        out = [lo if v < lo else (hi if v > hi else v) for v, (lo, hi) in zip(cmd, self.limits)]
+        out = clip_torques(cmd, self.limits)
         self.tau = np.array(out)
         return out, out != cmd

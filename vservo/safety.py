@@ -101,7 +101,27 @@ class SafetyRegion:
         return {"shape": "disc", "center_m": list(self.center_m), "radius_m": self.radius_m}
 
 
-def check_workspace(model, region: SafetyRegion, max_cond: float = 1e3) -> float:
+MAX_COND_S = 1e3   #: the largest cond(S) a point of a run may have (references, the circle, the safe region)
+
+
+def conditioning(model, p_WE_m) -> float:
+    """``cond(S(ik(p)))`` of the actuation Jacobian at the point ``p_WE_m`` [m] (2-norm condition number).
+
+    The one evaluation behind every singular-path check (the square's reference,
+    the circle, the safety region): a point is usable when the model reaches it
+    (``ik`` and ``actuation_jacobian`` raise
+    :class:`~vsbase.errors.UnreachablePoint` / :class:`~vsbase.errors.SingularConfiguration`
+    otherwise, passed on) and :func:`well_conditioned` holds.
+    """
+    return float(np.linalg.cond(model.actuation_jacobian(model.ik(p_WE_m))))
+
+
+def well_conditioned(cond: float, max_cond: float = MAX_COND_S) -> bool:
+    """``cond(S) ≤ max_cond`` and finite: the rule of :func:`conditioning`'s callers."""
+    return math.isfinite(cond) and cond <= max_cond
+
+
+def check_workspace(model, region: SafetyRegion, max_cond: float = MAX_COND_S) -> float:
     """Refuse a region the robot cannot use everywhere; returns the largest ``cond(S)`` in it.
 
     Every point of :meth:`SafetyRegion.boundary_points` must have an inverse
@@ -117,15 +137,13 @@ def check_workspace(model, region: SafetyRegion, max_cond: float = 1e3) -> float
     worst = 1.0
     for p in region.boundary_points():
         try:
-            q = model.ik(p)
-            q = q[0] if isinstance(q, tuple) else q
-            cond = float(np.linalg.cond(model.actuation_jacobian(q)))
+            cond = conditioning(model, p)
         except (UnreachablePoint, SingularConfiguration) as exc:
             raise ParameterError(
                 f"{region.key} = {region.radius_m!r} is not allowed: the safe region about "
                 f"({region.center_m[0]:.4f}, {region.center_m[1]:.4f}) m reaches ({p[0]:.4f}, {p[1]:.4f}) m, "
                 f"which the {model.name} cannot use ({exc}); give a smaller radius") from None
-        if not math.isfinite(cond) or cond > max_cond:
+        if not well_conditioned(cond, max_cond):
             raise ParameterError(
                 f"{region.key} = {region.radius_m!r} is not allowed: the safe region about "
                 f"({region.center_m[0]:.4f}, {region.center_m[1]:.4f}) m reaches ({p[0]:.4f}, {p[1]:.4f}) m, "

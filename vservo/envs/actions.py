@@ -16,6 +16,7 @@ import numpy as np
 from vsbase.errors import ParameterError, TrackingLost
 from vsbase.measurement import Measurement
 from vsbase.params import check_choice, check_int, check_positive
+from vservo.ibvs import lost_too_long
 from vservo.torque_map import DEFAULT_DAMPING_THRESHOLD, torque_map_rows
 
 __all__ = ["ACTION_TYPES", "ExternalAction"]
@@ -109,7 +110,7 @@ class ExternalAction:
             if self._t0 is None:
                 self._t0 = t_s
             since = self._t0 if self._last_valid_t is None else self._last_valid_t
-            if t_s - since > self.lost_timeout_s + 1e-12:
+            if lost_too_long(t_s, since, self.lost_timeout_s):
                 raise TrackingLost(f"no valid frame for {t_s - since:.3f} s (lost_timeout_s = "
                                    f"{self.lost_timeout_s} s)")
         if not self._force:
