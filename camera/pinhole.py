@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 
 from vsbase.errors import ParameterError
-from vsbase.params import check_finite, check_int, check_nonnegative, check_positive
+from vsbase.params import check_finite, check_int, check_nonnegative, check_positive, exposure_fits
 from vsbase.planar import PlanarCamera
 
 __all__ = ["PinholeCamera"]
@@ -114,7 +114,7 @@ class PinholeCamera:
         check_int("height", self.height, 1, 1 << 15)
         check_positive("fps", self.fps)
         check_nonnegative("exposure_s", self.exposure_s)
-        if self.exposure_s > 1.0 / self.fps * (1 + 1e-9):
+        if not exposure_fits(self.exposure_s, self.fps):
             raise ParameterError(
                 f"exposure_s = {self.exposure_s!r} is not allowed: expected 0 <= exposure_s <= "
                 f"1/fps = {1.0 / self.fps:g} s")

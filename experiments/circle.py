@@ -61,13 +61,16 @@ PAPER = {"max_joint_error_rad": 0.014, "max_joint_velocity_error_rad_s": 0.008, 
 
 @dataclass(frozen=True)
 class TrajectoryConfig:
-    """The desired circle: ``p(t) = c + r (cos(ωt + φ₀), ±sin(ωt + φ₀))``."""
+    """The desired circle: ``p(t) = c + r (cos(ωt + φ₀), ±sin(ωt + φ₀))``.
 
-    period_s: float = 4.0
-    center_m: tuple[float, float] = (0.0775, 0.350)
-    diameter_m: float = 0.100
-    phase_deg: float = 0.0
-    direction: int = 1
+    The defaults are :class:`vservo.references.CartesianCircleParams`'s (the one
+    definition of the seed's circle); ``phase_deg`` is its ``phase_rad`` in degrees."""
+
+    period_s: float = CartesianCircleParams.period_s
+    center_m: tuple[float, float] = CartesianCircleParams.center_m
+    diameter_m: float = CartesianCircleParams.diameter_m
+    phase_deg: float = math.degrees(CartesianCircleParams.phase_rad)
+    direction: int = CartesianCircleParams.direction
 
     def __post_init__(self) -> None:
         check_range("trajectory.period_s", self.period_s, 0.0, 1e6, lo_open=True)

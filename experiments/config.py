@@ -96,6 +96,7 @@ from vsbase.params import (
     check_nonnegative,
     check_positive,
     check_range,
+    exposure_fits,
 )
 from vservo import registry
 from vservo.filters import METHODS
@@ -255,7 +256,7 @@ class CameraConfig:
         check_range("camera.fps", self.fps, 0.0, 1e5, lo_open=True)
         check_int("camera.latency_frames", self.latency_frames, 0, 100)
         check_nonnegative("camera.exposure_s", self.exposure_s)
-        if self.exposure_s > 1.0 / self.fps + 1e-12:
+        if not exposure_fits(self.exposure_s, self.fps):
             raise ParameterError(f"camera.exposure_s = {self.exposure_s!r} is not allowed with camera.fps = "
                                  f"{self.fps!r}: it must not exceed the frame period 1/fps = {1.0 / self.fps:g} s "
                                  "(lower camera.exposure_s or camera.fps)")

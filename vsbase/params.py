@@ -107,6 +107,15 @@ def check_choice(name: str, value: Any, choices: typing.Iterable[Any]) -> Any:
     return value
 
 
+def exposure_fits(exposure_s: float, fps: float) -> bool:
+    """The exposure rule: ``exposure_s ≤ 1/fps`` [s] (a relative 1e-9 allowance for the float division).
+
+    The one definition behind the camera's and the experiments' checks (a frame
+    cannot expose for longer than its period).
+    """
+    return exposure_s <= 1.0 / fps * (1 + 1e-9)
+
+
 def check_multiple(name: str, period: float, base: float, base_name: str = "physics_dt_s",
                    rel_tol: float = 1e-9) -> int:
     """Return ``period / base`` as an integer, or refuse a period that is not a multiple of ``base``."""
