@@ -28,7 +28,7 @@ from vservo.ctc import (
 )
 from vservo.filters import FirstOrderLag, LeadFilter, discretize, lead_filter_ss
 from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions, check_handedness
-from vservo.loop import LoopOptions, RunResult, run_loop
+from vservo.loop import LoopOptions, LoopState, RunResult, Simulator, run_loop
 from vservo.references import (
     CartesianCircle,
     CartesianCircleParams,
@@ -54,4 +54,5 @@ __all__ = [
     "SquareWaveParams", "SquareWaveReference", "StepParams", "StepReference", "ImageCircleParams",
     "ImageCircleReference", "ConstantReference", "CartesianCircleParams", "CartesianCircle",
     "Certificate", "certify", "certify_controller", "LoopOptions", "RunResult", "run_loop",
+    "Simulator", "LoopState",
 ]
