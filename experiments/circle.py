@@ -49,6 +49,9 @@ from vservo.loop import LoopOptions, RunResult
 from vservo.references import CartesianCircle, CartesianCircleParams
 from vservo.safety import conditioning, well_conditioned
 
+__all__ = ["PAPER", "FRICTION_KEYS", "TrajectoryConfig", "CircleRobotConfig", "CircleModelParams", "CircleConfig",
+           "CircleExperiment"]
+
 #: the seed's simulation figures (Figs. 8–10), shown beside ours
 PAPER = {"max_joint_error_rad": 0.014, "max_joint_velocity_error_rad_s": 0.008, "max_abs_torque_Nm": 0.4}
 

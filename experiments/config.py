@@ -103,6 +103,12 @@ from vservo.filters import METHODS
 from vservo.ibvs import POLICIES, IBVSPIDGains, IBVSPIDOptions
 from vservo.references import SquareWaveParams, SquareWaveReference
 
+__all__ = [
+    "MAX_DURATION_S", "MAX_SEED", "check_kind", "check_law", "check_common", "check_timing", "robot_model",
+    "config_keys", "CameraConfig", "IBVSConfig", "CTCConfig", "SquareReferenceConfig", "RobotConfig", "FaultConfig",
+    "SafetyConfig"
+]
+
 #: longest run [s] (the log is preallocated: 1 h at 1 kHz is about 1 GB)
 MAX_DURATION_S = 3600.0
 #: largest seed (numpy accepts any non-negative integer; this keeps config.toml portable)

@@ -22,6 +22,8 @@ import numpy as np
 
 from vservo.references import SquareWaveParams
 
+__all__ = ["step_segment", "square_metrics", "circle_metrics"]
+
 
 def _first_crossing(t: np.ndarray, x: np.ndarray, level: float) -> float:
     idx = np.nonzero(x >= level)[0]

@@ -14,6 +14,8 @@ from experiments.config import CameraConfig, FaultConfig
 from vsbase.measurement import Measurement
 from vsbase.planar import PlanarCamera
 
+__all__ = ["make_camera", "estimate_of", "make_sensor", "SceneSensor", "CameraVideo", "annotate_frame"]
+
 
 def make_camera(cfg: CameraConfig, center_W) -> PinholeCamera:
     """A camera ``height_m`` above ``center_W`` looking straight down, turned by ``rotation_deg``."""

@@ -37,6 +37,11 @@ from vservo.loop import LoopOptions, RunResult
 from vservo.safety import SafetyRegion, check_workspace, conditioning, well_conditioned
 from vservo.timing import Schedule
 
+__all__ = [
+    "SquareConfig", "SquareFiveBarConfig", "check_reference", "safety_region", "check_marker", "SquareExperiment",
+    "SquareFiveBarExperiment"
+]
+
 #: the runner's and the camera's bare names → the configuration keys that set them
 _KEYS = {"camera frame period (1/fps)": "camera.fps (frame period 1/fps)",
          "frame_period_s": "camera.fps (frame period 1/fps)",

@@ -20,6 +20,8 @@ import numpy as np
 
 from vsbase.params import check_nonnegative, check_positive
 
+__all__ = ["PointMassParams", "PointMassPlant"]
+
 
 @dataclass(frozen=True)
 class PointMassParams:

@@ -40,10 +40,9 @@ import numpy as np
 import pymunk
 
 from robots import chipmunk_loop
-from vsbase.encoder_counts import quantize
+from vsbase.actuators import clip_torques, quantize
 from vsbase.errors import ParameterError, SimulationDiverged
 from vsbase.params import check_finite, check_int, check_nonnegative, check_positive
-from vsbase.saturation import clip_torques
 
 _F64 = np.dtype(np.float64)
 #: use the compiled loops of :mod:`robots.chipmunk_loop` when they work (False: the public API only)

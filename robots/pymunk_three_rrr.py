@@ -16,7 +16,7 @@ import numpy as np
 from robots import three_rrr_dynamics as td
 from robots.planar_geometry import floats
 from robots.pymunk_common import PlantOptions, PymunkPlant, link_body, place_link
-from vsbase.encoder_counts import quantize
+from vsbase.actuators import quantize
 from vsbase.errors import ParameterError
 
 __all__ = ["ThreeRRRPlant"]

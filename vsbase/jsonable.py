@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+__all__ = ["jsonable"]
+
 
 def jsonable(value: Any, nonfinite: str = "null") -> Any:
     """``value`` with numpy types, tuples and arrays turned into JSON types, recursively.

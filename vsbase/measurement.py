@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+__all__ = ["Measurement"]
+
 
 @dataclass(frozen=True)
 class Measurement:

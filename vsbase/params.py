@@ -26,6 +26,12 @@ from typing import Any
 
 from vsbase.errors import ParameterError
 
+__all__ = [
+    "check_finite", "check_positive", "check_nonnegative", "check_range", "check_int", "check_choice",
+    "exposure_fits", "check_multiple", "from_mapping", "to_mapping", "valid_keys", "parse_assignment", "override",
+    "load_toml", "dump_toml"
+]
+
 # ----------------------------------------------------------------------------- checks
 
 

@@ -18,6 +18,8 @@ import numpy as np
 from vsbase.errors import ParameterError
 from vsbase.params import check_choice, check_finite, check_positive
 
+__all__ = ["rot2", "handedness_matrix", "PlanarCamera"]
+
 
 def rot2(theta_rad: float) -> np.ndarray:
     """2×2 rotation matrix ``R(θ)``."""

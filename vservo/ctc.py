@@ -38,6 +38,11 @@ import numpy as np
 from vsbase.errors import ParameterError
 from vsbase.params import check_nonnegative, check_positive
 
+__all__ = [
+    "FD_STEP_S", "PRECOMPUTE_MAX", "CTCGains", "SIMULATION_GAINS", "EXPERIMENTAL_GAINS", "JointPIDGains",
+    "joint_motion", "DesiredJointMotion", "ComputedTorque", "JointPID",
+]
+
 FD_STEP_S = 1e-5
 PRECOMPUTE_MAX = 200_000   #: periodic tables up to this many ticks are filled at configure time
 _TABLES: dict = {}         # filled tables shared by equal (model, trajectory, dt): sweeps rebuild them

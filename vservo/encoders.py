@@ -3,7 +3,7 @@
 One implementation on plain floats (a control tick has 2–3 joints, where numpy
 would cost more than the arithmetic); :meth:`EncoderReader.read` accepts arrays
 and sequences and returns arrays.  The quantisation rule itself lives in
-:mod:`vsbase.encoder_counts` (shared with the plants' encoder readouts) and is
+:mod:`vsbase.actuators` (shared with the plants' encoder readouts) and is
 re-exported here.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vsbase.encoder_counts import quantize, quantize_floats
+from vsbase.actuators import quantize, quantize_floats
 from vsbase.errors import ParameterError
 from vsbase.params import check_choice
 

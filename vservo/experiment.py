@@ -23,6 +23,11 @@ from vsbase.params import from_mapping, load_toml, override, parse_assignment
 from vservo.contracts import Controller, Measurement, Plant, Sensor
 from vservo.loop import LoopOptions, RunResult
 
+__all__ = [
+    "CertificateLike", "FrameSinkFactory", "ClosableSink", "Setup", "Experiment", "register", "broken", "available",
+    "get"
+]
+
 
 class CertificateLike(Protocol):
     """What the session needs of a stability certificate."""

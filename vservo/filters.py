@@ -59,6 +59,8 @@ from scipy.linalg import expm
 from vsbase.errors import ParameterError
 from vsbase.params import check_choice, check_positive
 
+__all__ = ["METHODS", "DEFAULT_METHOD", "discretize", "lead_filter_ss", "LeadFilter", "FirstOrderLag", "check_method"]
+
 METHODS = ("zoh_mean", "zoh", "tustin")
 DEFAULT_METHOD = "zoh_mean"
 

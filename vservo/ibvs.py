@@ -87,13 +87,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vsbase.actuators import clip_torques
 from vsbase.errors import ConfigurationRefused, ParameterError, TrackingLost
 from vsbase.measurement import Measurement
 from vsbase.params import check_choice, check_int, check_nonnegative, check_positive
 from vsbase.planar import PlanarCamera
-from vsbase.saturation import clip_torques
 from vservo.filters import DEFAULT_METHOD, METHODS, LeadFilter
 from vservo.torque_map import DEFAULT_DAMPING_THRESHOLD, torque_map_rows
+
+__all__ = [
+    "POLICIES", "IBVSPIDGains", "IBVSPIDOptions", "lost_too_long", "same_handedness", "check_handedness", "IBVSPID"
+]
 
 POLICIES = ("hold", "decay", "stop", "brake")
 

@@ -27,6 +27,11 @@ import signal
 import threading
 from collections.abc import Iterator
 
+__all__ = [
+    "guarded", "begin_writing", "end_writing", "requested", "stopped", "stop_sweep", "install_sigint",
+    "sigint_guard"
+]
+
 
 class _Guard:
     """One run in one thread: whether its files are being written and whether a stop is pending."""

@@ -29,15 +29,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vsbase.actuators import clip_torques
 from vsbase.errors import ParameterError, RunInterrupted, SimulationDiverged
 from vsbase.params import check_choice, check_multiple, check_nonnegative, check_positive
-from vsbase.saturation import clip_torques
 from vservo.encoders import VELOCITY_MODES, EncoderReader
 from vservo.interfaces import Controller, Measurement, Plant, Sensor
 from vservo.progress import Progress
 from vservo.runlog import RunLog
 from vservo.safety import SafetyRegion
 from vservo.timing import Schedule
+
+__all__ = ["LoopOptions", "RunResult", "FrameSink", "log_columns", "run_loop", "LoopState", "Simulator"]
 
 
 @dataclass(frozen=True)

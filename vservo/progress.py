@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 import time
 
+__all__ = ["Progress"]
+
 
 class Progress:
     """Prints ``label [#####.....] 45% 4.50/10.00 s sim, 2.1 s wall`` at most every 0.2 s."""

@@ -20,6 +20,11 @@ from vsbase.errors import ParameterError
 from vsbase.params import check_choice, check_finite, check_nonnegative, check_positive
 from vservo.filters import FirstOrderLag
 
+__all__ = [
+    "SquareWaveParams", "StepParams", "ImageCircleParams", "CartesianCircleParams", "SquareWaveReference",
+    "StepReference", "ConstantReference", "ImageCircleReference", "CartesianCircle"
+]
+
 _TWO_PI = 2.0 * math.pi
 
 

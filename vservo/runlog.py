@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+__all__ = ["RunLog"]
+
 
 class RunLog:
     """Rows of float64 in a preallocated ``(capacity, n)`` array.

@@ -29,6 +29,8 @@ import numpy as np
 from vsbase.errors import LeftSafeRegion, ParameterError, SingularConfiguration, UnreachablePoint
 from vsbase.params import check_finite, check_range
 
+__all__ = ["MAX_RADIUS_M", "SafetyRegion", "MAX_COND_S", "conditioning", "well_conditioned", "check_workspace"]
+
 #: largest radius [m] a region may have (a planar lab robot spans well under a metre)
 MAX_RADIUS_M = 1.0
 

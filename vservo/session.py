@@ -51,6 +51,12 @@ from vservo.experiment import Experiment, Setup
 from vservo.jit_time import compile_timer
 from vservo.loop import RunResult, run_loop
 
+__all__ = [
+    "Outcome", "default_out_dir", "remove_if_empty", "prepare_out_dir", "check_output_file", "RUN_FILES",
+    "clear_previous_run", "event_counts", "atomic_path", "write_text_atomic", "write_json", "write_events",
+    "execute"
+]
+
 
 @dataclass
 class Outcome:

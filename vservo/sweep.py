@@ -40,6 +40,8 @@ from vservo import experiment as registry
 from vservo import interrupt
 from vservo.session import atomic_path, prepare_out_dir
 
+__all__ = ["SweepPoint", "parse_grid", "expand", "STATES", "STOP_GRACE_S", "run_point", "sweep", "write_sweep_csv"]
+
 
 @dataclass(frozen=True)
 class SweepPoint:

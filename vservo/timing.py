@@ -21,6 +21,8 @@ from dataclasses import dataclass
 from vsbase.errors import ParameterError
 from vsbase.params import check_int, check_multiple, check_nonnegative, check_positive
 
+__all__ = ["Schedule"]
+
 
 def _ticks(name: str, value_s: float, physics_dt_s: float, allow_zero: bool) -> int:
     if allow_zero:
