@@ -177,24 +177,28 @@ def config_keys(names: Mapping[str, str], context: str = "") -> Iterator[None]:
     """Re-word a ParameterError raised deep in a builder so that it names the user's dotted key.
 
     ``names`` maps the builder's bare names (``"exposure_s"``, ``"camera frame
-    period (1/fps)"``) to the configuration keys; a message starting with one
-    of them gets the key instead, any other message the prefix ``context``.
+    period (1/fps)"``) to the configuration keys.  The error's ``key`` field
+    (:class:`vsbase.errors.ParameterError`, set by the :mod:`vsbase.params`
+    checkers) picks the entry; an error without one (or with an indexed key such
+    as ``tau_max_Nm[0]``) is matched by the bare name its message starts with.
+    The message then names the dotted key instead of the bare name and the new
+    error carries it as ``key``; any other message gets the prefix ``context``.
     """
     try:
         yield
     except ParameterError as exc:
-        msg = str(exc)
-        for bare, dotted in names.items():
-            if msg.startswith(bare + " ") or msg.startswith(bare + "["):
-                msg = dotted + msg[len(bare):]
-                break
-        else:
-            if context and not msg.startswith(context):
-                msg = f"{context}: {msg}"
+        msg, key = str(exc), exc.key
+        bare = key if key in names else None
+        if bare is None:   # no key, or an indexed one (``x[0]``): the name the message starts with
+            bare = next((b for b in names if msg.startswith(b + " ") or msg.startswith(b + "[")), None)
+        if bare is not None and msg.startswith(bare):
+            msg, key = names[bare] + msg[len(bare):], names[bare]
+        elif context and not msg.startswith(context):
+            msg = f"{context}: {msg}"
         try:
-            new = type(exc)(msg)
+            new = type(exc)(msg, key=key)
         except Exception:  # noqa: BLE001 - an exotic subclass: keep the class, plain ParameterError
-            new = ParameterError(msg)
+            new = ParameterError(msg, key=key)
         raise new from None
 
 

@@ -45,9 +45,18 @@ class VServoError(Exception):
 
 
 class ParameterError(VServoError, ValueError):
-    """Invalid user input; the message names the field, the value and what is allowed."""
+    """Invalid user input; the message names the field, the value and what is allowed.
+
+    ``key`` is the name of the field as data (``"exposure_s"``, or the dotted
+    configuration key ``"camera.exposure_s"``), None when the error is not about one
+    field; the checkers of :mod:`vsbase.params` set it to the name they were given.
+    """
 
     exit_code = EXIT_INVALID
+
+    def __init__(self, message: str = "", key: str | None = None):
+        super().__init__(message)
+        self.key = key
 
 
 class FrameSourceError(ParameterError):

@@ -59,7 +59,7 @@ def check_finite(name: str, value: Any) -> float:
     """Return ``value`` as float, or raise ParameterError if it is not a finite real."""
     v = _as_float(value)
     if v is None or not math.isfinite(v):
-        raise ParameterError(f"{name} = {_short(value)} is not allowed: expected a finite number")
+        raise ParameterError(f"{name} = {_short(value)} is not allowed: expected a finite number", key=name)
     return v
 
 
@@ -67,7 +67,7 @@ def check_positive(name: str, value: Any) -> float:
     """Finite and strictly positive."""
     v = check_finite(name, value)
     if v <= 0.0:
-        raise ParameterError(f"{name} = {value!r} is not allowed: expected a finite number > 0")
+        raise ParameterError(f"{name} = {value!r} is not allowed: expected a finite number > 0", key=name)
     return v
 
 
@@ -75,7 +75,7 @@ def check_nonnegative(name: str, value: Any) -> float:
     """Finite and >= 0."""
     v = check_finite(name, value)
     if v < 0.0:
-        raise ParameterError(f"{name} = {value!r} is not allowed: expected a finite number >= 0")
+        raise ParameterError(f"{name} = {value!r} is not allowed: expected a finite number >= 0", key=name)
     return v
 
 
@@ -87,19 +87,19 @@ def check_range(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = 
     bad_hi = v >= hi if hi_open else v > hi
     if bad_lo or bad_hi:
         interval = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-        raise ParameterError(f"{name} = {value!r} is not allowed: expected a number in {interval}")
+        raise ParameterError(f"{name} = {value!r} is not allowed: expected a number in {interval}", key=name)
     return v
 
 
 def check_int(name: str, value: Any, lo: int | None = None, hi: int | None = None) -> int:
     """An integer (not a bool) within the optional bounds."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ParameterError(f"{name} = {value!r} is not allowed: expected an integer")
+        raise ParameterError(f"{name} = {value!r} is not allowed: expected an integer", key=name)
     v = int(value)
     if (lo is not None and v < lo) or (hi is not None and v > hi):
         lo_s = "-inf" if lo is None else str(lo)
         hi_s = "inf" if hi is None else str(hi)
-        raise ParameterError(f"{name} = {value!r} is not allowed: expected an integer in [{lo_s}, {hi_s}]")
+        raise ParameterError(f"{name} = {value!r} is not allowed: expected an integer in [{lo_s}, {hi_s}]", key=name)
     return v
 
 
@@ -109,7 +109,7 @@ def check_choice(name: str, value: Any, choices: typing.Iterable[Any]) -> Any:
     bool_mismatch = isinstance(value, bool) and not any(isinstance(c, bool) for c in choices)
     if bool_mismatch or value not in choices:
         raise ParameterError(
-            f"{name} = {value!r} is not allowed: expected one of {', '.join(map(repr, choices))}")
+            f"{name} = {value!r} is not allowed: expected one of {', '.join(map(repr, choices))}", key=name)
     return value
 
 
@@ -130,7 +130,7 @@ def check_multiple(name: str, period: float, base: float, base_name: str = "phys
     if k < 1 or abs(n - k) > rel_tol * max(1.0, n):
         raise ParameterError(
             f"{name} = {period!r} s is not allowed: it must be a positive integer multiple of "
-            f"{base_name} = {base!r} s (it is {n:.6g} times it)")
+            f"{base_name} = {base!r} s (it is {n:.6g} times it)", key=name)
     return int(k)
 
 

@@ -272,3 +272,23 @@ def test_video_without_rendering_says_so_and_writes_no_empty_video(tmp_path, cap
     assert code == 0, err
     assert "--video: no camera video" in stdout
     assert not (out / "camera_raw.avi").exists() and not (out / "camera.mp4").exists()
+
+
+def test_errors_carry_the_dotted_key_as_data():
+    """The checkers set ``ParameterError.key`` to the name they were given; ``config_keys`` picks its entry by
+    that key (not by the message text) and the re-raised error carries the dotted key."""
+    from experiments.config import config_keys
+    from vsbase.errors import ParameterError
+    from vsbase.params import check_positive
+
+    with pytest.raises(ParameterError) as e:
+        check_positive("exposure_s", -1.0)
+    assert e.value.key == "exposure_s"
+    names = {"exposure_s": "camera.exposure_s", "exposure": "wrong.key"}
+    with pytest.raises(ParameterError) as e, config_keys(names, "camera"):
+        check_positive("exposure_s", -1.0)
+    assert e.value.key == "camera.exposure_s"
+    assert str(e.value) == "camera.exposure_s = -1.0 is not allowed: expected a finite number > 0"
+    with pytest.raises(ParameterError) as e, config_keys(names, "camera"):   # a key the table does not name
+        check_positive("fps", -1.0)
+    assert e.value.key == "fps" and str(e.value).startswith("camera: fps = -1.0")
