@@ -43,9 +43,14 @@ from vsbase.errors import ParameterError, SingularConfiguration, UnreachablePoin
 from vsbase.params import check_choice, check_finite, check_nonnegative, check_positive, check_range
 from vservo import registry
 from vservo.ctc import EXPERIMENTAL_GAINS, SIMULATION_GAINS, DesiredJointMotion
+from vservo.encoders import VELOCITY_MODES
 from vservo.experiment import Experiment, Setup
 from vservo.loop import LoopOptions, RunResult
 from vservo.references import CartesianCircle, CartesianCircleParams
+from vservo.safety import conditioning, well_conditioned
+
+__all__ = ["PAPER", "FRICTION_KEYS", "TrajectoryConfig", "CircleRobotConfig", "CircleModelParams", "CircleConfig",
+           "CircleExperiment"]
 
 #: the seed's simulation figures (Figs. 8–10), shown beside ours
 PAPER = {"max_joint_error_rad": 0.014, "max_joint_velocity_error_rad_s": 0.008, "max_abs_torque_Nm": 0.4}
@@ -59,13 +64,16 @@ PAPER = {"max_joint_error_rad": 0.014, "max_joint_velocity_error_rad_s": 0.008, 
 
 @dataclass(frozen=True)
 class TrajectoryConfig:
-    """The desired circle: ``p(t) = c + r (cos(ωt + φ₀), ±sin(ωt + φ₀))``."""
+    """The desired circle: ``p(t) = c + r (cos(ωt + φ₀), ±sin(ωt + φ₀))``.
 
-    period_s: float = 4.0
-    center_m: tuple[float, float] = (0.0775, 0.350)
-    diameter_m: float = 0.100
-    phase_deg: float = 0.0
-    direction: int = 1
+    The defaults are :class:`vservo.references.CartesianCircleParams`'s (the one
+    definition of the seed's circle); ``phase_deg`` is its ``phase_rad`` in degrees."""
+
+    period_s: float = CartesianCircleParams.period_s
+    center_m: tuple[float, float] = CartesianCircleParams.center_m
+    diameter_m: float = CartesianCircleParams.diameter_m
+    phase_deg: float = math.degrees(CartesianCircleParams.phase_rad)
+    direction: int = CartesianCircleParams.direction
 
     def __post_init__(self) -> None:
         check_range("trajectory.period_s", self.period_s, 0.0, 1e6, lo_open=True)
@@ -147,7 +155,7 @@ class CircleConfig:
         if self.trajectory.period_s < 20 * self.control_dt_s:
             raise ParameterError(f"trajectory.period_s = {self.trajectory.period_s!r} is not allowed: expected "
                                  f">= 20 control periods (20 × control_dt_s = {20 * self.control_dt_s:g} s)")
-        check_choice("encoder_velocity", self.encoder_velocity, ("difference", "true"))
+        check_choice("encoder_velocity", self.encoder_velocity, VELOCITY_MODES)
 
 
 def _circle(tr: TrajectoryConfig) -> CartesianCircle:
@@ -217,12 +225,11 @@ class CircleExperiment(Experiment):
         for k in range(n):
             p = circle.sample(k * circle.params.period_s / n)[0]
             try:
-                q = model.ik(p)
-                cond = float(np.linalg.cond(model.actuation_jacobian(q)))
+                cond = conditioning(model, p)
             except (UnreachablePoint, SingularConfiguration) as exc:
                 raise ParameterError(f"{key} is not allowed: the circle reaches ({p[0]:.4f}, {p[1]:.4f}) m, "
                                      f"which the five-bar cannot use: {exc}") from None
-            if not math.isfinite(cond) or cond > 1e3:
+            if not well_conditioned(cond):
                 raise ParameterError(f"{key} is not allowed: the circle passes ({p[0]:.4f}, {p[1]:.4f}) m, "
                                      f"too close to a singularity (cond(J⁻¹) = {cond:.3g} > 1e3)")
 

@@ -96,11 +96,18 @@ from vsbase.params import (
     check_nonnegative,
     check_positive,
     check_range,
+    exposure_fits,
 )
 from vservo import registry
 from vservo.filters import METHODS
-from vservo.ibvs import POLICIES
+from vservo.ibvs import POLICIES, IBVSPIDGains, IBVSPIDOptions
 from vservo.references import SquareWaveParams, SquareWaveReference
+
+__all__ = [
+    "MAX_DURATION_S", "MAX_SEED", "check_kind", "check_law", "check_common", "check_timing", "robot_model",
+    "config_keys", "CameraConfig", "IBVSConfig", "CTCConfig", "SquareReferenceConfig", "RobotConfig", "FaultConfig",
+    "SafetyConfig"
+]
 
 #: longest run [s] (the log is preallocated: 1 h at 1 kHz is about 1 GB)
 MAX_DURATION_S = 3600.0
@@ -170,24 +177,28 @@ def config_keys(names: Mapping[str, str], context: str = "") -> Iterator[None]:
     """Re-word a ParameterError raised deep in a builder so that it names the user's dotted key.
 
     ``names`` maps the builder's bare names (``"exposure_s"``, ``"camera frame
-    period (1/fps)"``) to the configuration keys; a message starting with one
-    of them gets the key instead, any other message the prefix ``context``.
+    period (1/fps)"``) to the configuration keys.  The error's ``key`` field
+    (:class:`vsbase.errors.ParameterError`, set by the :mod:`vsbase.params`
+    checkers) picks the entry; an error without one (or with an indexed key such
+    as ``tau_max_Nm[0]``) is matched by the bare name its message starts with.
+    The message then names the dotted key instead of the bare name and the new
+    error carries it as ``key``; any other message gets the prefix ``context``.
     """
     try:
         yield
     except ParameterError as exc:
-        msg = str(exc)
-        for bare, dotted in names.items():
-            if msg.startswith(bare + " ") or msg.startswith(bare + "["):
-                msg = dotted + msg[len(bare):]
-                break
-        else:
-            if context and not msg.startswith(context):
-                msg = f"{context}: {msg}"
+        msg, key = str(exc), exc.key
+        bare = key if key in names else None
+        if bare is None:   # no key, or an indexed one (``x[0]``): the name the message starts with
+            bare = next((b for b in names if msg.startswith(b + " ") or msg.startswith(b + "[")), None)
+        if bare is not None and msg.startswith(bare):
+            msg, key = names[bare] + msg[len(bare):], names[bare]
+        elif context and not msg.startswith(context):
+            msg = f"{context}: {msg}"
         try:
-            new = type(exc)(msg)
+            new = type(exc)(msg, key=key)
         except Exception:  # noqa: BLE001 - an exotic subclass: keep the class, plain ParameterError
-            new = ParameterError(msg)
+            new = ParameterError(msg, key=key)
         raise new from None
 
 
@@ -255,7 +266,7 @@ class CameraConfig:
         check_range("camera.fps", self.fps, 0.0, 1e5, lo_open=True)
         check_int("camera.latency_frames", self.latency_frames, 0, 100)
         check_nonnegative("camera.exposure_s", self.exposure_s)
-        if self.exposure_s > 1.0 / self.fps + 1e-12:
+        if not exposure_fits(self.exposure_s, self.fps):
             raise ParameterError(f"camera.exposure_s = {self.exposure_s!r} is not allowed with camera.fps = "
                                  f"{self.fps!r}: it must not exceed the frame period 1/fps = {1.0 / self.fps:g} s "
                                  "(lower camera.exposure_s or camera.fps)")
@@ -292,21 +303,22 @@ class IBVSConfig:
     brings its own table.
     """
 
+    # the gains and the law's options default to vservo.ibvs's (IBVSPIDGains, IBVSPIDOptions: one source)
     law: str = "ibvs_pid"
-    a: float = 150.0
-    k1: float = 3.863e-6
-    k2: float = 9.66e-9
-    k3: float = 5.73e-8
+    a: float = IBVSPIDGains.a
+    k1: float = IBVSPIDGains.k1
+    k2: float = IBVSPIDGains.k2
+    k3: float = IBVSPIDGains.k3
     integral: bool = True
-    anti_windup: bool = True
-    gravity_compensation: bool = False
-    invalid_policy: str = "hold"
-    lost_timeout_s: float = 0.5
-    decay_tau_s: float = 0.05
-    reacquire_frames: int = 3
-    brake_damping_Nms_per_rad: float = 0.2
-    damping_threshold: float = 0.0
-    discretization: str = "zoh_mean"
+    anti_windup: bool = True           #: on in the experiments (the law's own default is off)
+    gravity_compensation: bool = IBVSPIDOptions.gravity_compensation
+    invalid_policy: str = IBVSPIDOptions.invalid_policy
+    lost_timeout_s: float = IBVSPIDOptions.lost_timeout_s
+    decay_tau_s: float = IBVSPIDOptions.decay_tau_s
+    reacquire_frames: int = IBVSPIDOptions.reacquire_frames
+    brake_damping_Nms_per_rad: float = IBVSPIDOptions.brake_damping_Nms_per_rad
+    damping_threshold: float = IBVSPIDOptions.damping_threshold
+    discretization: str = IBVSPIDOptions.discretization
 
     def __post_init__(self) -> None:
         check_law(self.law)

@@ -29,14 +29,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vsbase.actuators import clip_torques
 from vsbase.errors import ParameterError, RunInterrupted, SimulationDiverged
 from vsbase.params import check_choice, check_multiple, check_nonnegative, check_positive
-from vservo.encoders import EncoderReader
+from vservo.encoders import VELOCITY_MODES, EncoderReader
 from vservo.interfaces import Controller, Measurement, Plant, Sensor
 from vservo.progress import Progress
 from vservo.runlog import RunLog
 from vservo.safety import SafetyRegion
 from vservo.timing import Schedule
+
+__all__ = ["LoopOptions", "RunResult", "FrameSink", "log_columns", "run_loop", "LoopState", "Simulator"]
 
 
 @dataclass(frozen=True)
@@ -80,7 +83,7 @@ class LoopOptions:
     def __post_init__(self) -> None:
         check_positive("duration_s", self.duration_s)
         check_positive("control_dt_s", self.control_dt_s)
-        check_choice("encoder_velocity", self.encoder_velocity, ("difference", "true"))
+        check_choice("encoder_velocity", self.encoder_velocity, VELOCITY_MODES)
         check_positive("max_loop_gap_m", self.max_loop_gap_m)
         check_positive("gap_check_period_s", self.gap_check_period_s)
         check_nonnegative("latency_jitter_s", self.latency_jitter_s)
@@ -384,35 +387,9 @@ class Simulator:
                          frames_delivered=self.frames_delivered, finished=self.finished)
 
 
-def fast_method(obj, fast: str, *slow: str):
-    """``obj.<fast>`` if it can stand in for the ``slow`` attributes, else None.
-
-    A plain-float fast path (``state_lists`` for ``q``/``qd``, ``actuation_rows`` for
-    ``actuation_jacobian`` ...) is used only when the class that defines it also
-    provides (itself or from a base) every slow attribute: a subclass, proxy or
-    instance that overrides a slow attribute gets the slow path it changed.
-    """
-    def owner(name):
-        return next((k for k in type(obj).__mro__ if name in vars(k)), None)
-    f = owner(fast)
-    if f is None or any(n in getattr(obj, "__dict__", {}) for n in (fast, *slow)):
-        return None
-    for name in slow:
-        o = owner(name)
-        if o is None or not issubclass(f, o):
-            return None
-    return getattr(obj, fast)
-
-
 def _all_finite(values: list) -> bool:
     # a finite sum means finite terms (an inf or NaN term makes it inf or NaN); else check each
     return math.isfinite(sum(values)) or all(math.isfinite(v) for v in values)
-
-
-def _xy_reader(plant: Plant) -> Callable[[], tuple]:
-    """``() → (x, y)`` of the end-effector: the plant's float fast path if it has one."""
-    fast = fast_method(plant, "p_WE_xy", "p_WE")
-    return fast or (lambda: tuple(np.asarray(plant.p_WE, dtype=float).tolist()))
 
 
 class _Camera:
@@ -429,7 +406,7 @@ class _Camera:
                  rng: np.random.Generator, n_jitter: int, result: RunResult, frame_sink: FrameSink | None):
         self.sensor, self.controller, self.sched = sensor, controller, sched
         self.rng, self.n_jitter, self.result, self.frame_sink = rng, n_jitter, result, frame_sink
-        self.xy = _xy_reader(plant)
+        self.xy = plant.p_WE_xy
         self.Nf, self.Nl = sched.n_frame, sched.n_latency
         self.held = [math.nan, math.nan, 0.0, math.nan]
         self.arrivals: deque[tuple[int, Measurement]] = deque()
@@ -513,12 +490,11 @@ class _Control:
         res = plant.encoder_resolution_rad if options.quantize_encoders else np.zeros(n)
         self.encoders = EncoderReader(res, options.control_dt_s, options.encoder_velocity)
         self.tau_max = np.asarray(plant.tau_max_Nm, dtype=float)
-        self.limits = [(-m, m) for m in np.broadcast_to(self.tau_max, (n,)).tolist()]
+        self.limits = np.broadcast_to(self.tau_max, (n,)).tolist()
         self.n = n
         self.n_gap = max(1, round(options.gap_check_period_s / options.control_dt_s))
-        self.xy = _xy_reader(plant)
-        self.state = fast_method(plant, "state_lists", "q", "qd") or (
-            lambda: (np.asarray(plant.q, dtype=float).tolist(), np.asarray(plant.qd, dtype=float).tolist()))
+        self.xy = plant.p_WE_xy
+        self.state = plant.state_lists
         self.tau = np.zeros(n)
         self.was_saturated = False
         self.q = self.qd = self.q_m = self.qd_m = None
@@ -572,6 +548,6 @@ class _Control:
         cmd = tau_cmd.tolist()
         if not _all_finite(cmd):
             raise SimulationDiverged(f"controller commanded non-finite torque {tau_cmd} at t = {t:.4f} s")
-        out = [lo if v < lo else (hi if v > hi else v) for v, (lo, hi) in zip(cmd, self.limits)]
+        out = clip_torques(cmd, self.limits)
         self.tau = np.array(out)
         return out, out != cmd

@@ -41,6 +41,8 @@ from vservo import interrupt
 from vservo.console import round_sig
 from vservo.session import atomic_path, prepare_out_dir
 
+__all__ = ["SweepPoint", "parse_grid", "expand", "STATES", "STOP_GRACE_S", "run_point", "sweep", "write_sweep_csv"]
+
 
 @dataclass(frozen=True)
 class SweepPoint:
