@@ -36,6 +36,12 @@ class _ConstS:
     def actuation_jacobian(self, q):
         return self.S
 
+    def actuation_rows(self, q):
+        return [tuple(r) for r in self.S.tolist()]
+
+    def gravity_floats(self, q):
+        return (0.0, 0.0, 0.0)
+
 
 class _Arm2R:
     """Analytic 2R arm (plain floats) standing in for the five-bar."""
