@@ -9,7 +9,7 @@ Actuator saturation, :func:`clip_torques`: ``clip(τ_i) = −m_i if τ_i < −m_
 m_i if τ_i > m_i, else τ_i`` with the limits ``m_i`` [N·m] (or [N] for a
 prismatic axis); a NaN passes through unchanged (the callers refuse non-finite
 torques first).  Used by the runner's saturation step (:mod:`vservo.loop`), the
-IBVS-PID anti-windup test (:mod:`vservo.ibvs`) and the pymunk plants' Python path
+IBVS-PID anti-windup test (:func:`saturates`, :mod:`vservo.ibvs`) and the pymunk plants' Python path
 (:mod:`robots.pymunk_common`); the plants' compiled kernel
 (:mod:`robots.chipmunk_loop`) spells the same expression in numba.
 
@@ -24,7 +24,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-__all__ = ["quantize", "quantize_floats", "clip_torques"]
+__all__ = ["quantize", "quantize_floats", "clip_torques", "saturates"]
 
 
 def quantize_floats(q, resolution) -> list[float]:
@@ -68,3 +68,16 @@ def clip_torques(tau: Iterable[float], tau_max: Iterable[float]) -> list[float]:
         ``clip(τ_i)``; it equals ``list(tau)`` exactly when nothing saturates.
     """
     return [-m if t < -m else (m if t > m else t) for t, m in zip(tau, tau_max)]
+
+
+def saturates(tau: Iterable[float], tau_max: Iterable[float]) -> bool:
+    """True when :func:`clip_torques` would change ``τ``: some ``τ_i < −m_i`` or ``τ_i > m_i``.
+
+    The same rule as a test that stops at the first saturated torque (the
+    IBVS-PID anti-windup asks it every tick, where building the clipped list
+    would cost more).
+    """
+    for t, m in zip(tau, tau_max):
+        if t < -m or t > m:
+            return True
+    return False

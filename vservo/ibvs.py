@@ -87,7 +87,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vsbase.actuators import clip_torques
+from vsbase.actuators import saturates
 from vsbase.errors import ConfigurationRefused, ParameterError, TrackingLost
 from vsbase.measurement import Measurement
 from vsbase.params import check_choice, check_int, check_nonnegative, check_positive
@@ -395,7 +395,7 @@ class IBVSPID:
             if opts.gravity_compensation:
                 tau = [t + gi for t, gi in zip(tau, self._gravity(q))]
             if opts.anti_windup and self._I is not I_prev:  # the total torque is what saturates
-                if clip_torques(tau, self._tau_max) != tau:
+                if saturates(tau, self._tau_max):
                     self._I = I_prev
             self._u_last = (ux, uy)
             self._log = (ref[0], ref[1], Y1, Y2, vt[0], vt[1], self._I[0], self._I[1], ux, uy, smin,
