@@ -65,6 +65,9 @@ class ConstMass:
     def actuation_jacobian(self, q):
         return self.S
 
+    def actuation_rows(self, q):   # the contract's plain-float form of actuation_jacobian, which the law calls
+        return self.S.tolist()
+
 
 class VaryingMass:
     """M(X) = diag(m0 + αx, m0 + βy) with its Christoffel C(X, Ẋ) = diag(α ẋ, β ẏ)/2 (Ṁ = C + Cᵀ)."""
