@@ -23,7 +23,6 @@ import io
 import json
 import math
 import os
-import platform
 import re
 import sys
 import tempfile
@@ -429,17 +428,10 @@ def render_speed(d: dict) -> str:
 
 
 def machine() -> dict:
-    import numba
-    import pymunk
+    """The machine the figures were measured on (the benchmarks' own description of it)."""
+    from experiments.benchmarks.suite import machine as bench_machine
 
-    cpu = ""
-    with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    return {"cpu": cpu or platform.processor(), "cores": os.cpu_count(), "python": platform.python_version(),
-            "numpy": np.__version__, "pymunk": pymunk.version, "numba": numba.__version__}
+    return bench_machine()
 
 
 # ----------------------------------------------------------------------------- the driver
