@@ -628,8 +628,14 @@ class _FixedS:
     def actuation_jacobian(self, q):
         return self.S
 
+    def actuation_rows(self, q):           # the contract's float form, what the law calls
+        return [tuple(r) for r in self.S.tolist()]
+
     def gravity(self, q):
         return np.zeros(3)
+
+    def gravity_floats(self, q):
+        return (0.0, 0.0, 0.0)
 
 
 @pytest.mark.parametrize("policy", ["hold", "decay", "brake", "stop"])

@@ -148,8 +148,12 @@ def test_sigint_to_replay_at_a_random_moment(tmp_path):
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=120)
         codes.append(p.returncode)
-        if p.returncode == -signal.SIGINT:  # still importing numpy/scipy (see the run test)
-            assert not out.exists()
+        if p.returncode == -signal.SIGINT:
+            # still importing numpy/scipy (see the run test): nothing written; or already exiting after a
+            # complete replay (the signal ended the interpreter's shutdown): everything there and whole
+            s = _check_run_dir(out) if out.exists() and any(out.iterdir()) else None
+            if s is not None:
+                assert all((out / f).exists() for f in s["files"])
             continue
         assert p.returncode in (0, 130) and "Traceback" not in err, err[-2000:]
         if out.exists():
