@@ -14,27 +14,16 @@ Keyword arguments are the configuration keys of ``vservo run --set``
 environment's own (:class:`VServoEnv`: ``action_type``, ``obs_type``,
 ``agent_dt_s``, ``torque_penalty``, ``force_max_N``, ``render_mode``).
 
-Example: a Cartesian PD on the image features, written by a user (the package's tests run it)::
+Example (the README's section on Gymnasium has a user's Cartesian PD on the
+image features, which ``tests/vservo/envs/test_env.py`` runs as written)::
 
     import gymnasium as gym
     import numpy as np
     import vservo.envs  # noqa: F401 - registers the environments
 
     env = gym.make("vservo/Square-v0", duration_s=2.0)
-    R = env.unwrapped.image_to_world          # image error [px] -> direction in the robot's plane
-    kp, kd = 0.08, 0.01                        # N/px, N·s/px
     obs, info = env.reset(seed=0)
-    e_prev, t_prev, de = None, 0.0, np.zeros(2)
-    done = False
-    while not done:
-        e = obs["reference_px"] - obs["features_px"]          # image error [px]
-        if info["frames"] and obs["valid"]:                    # a new frame: difference the error
-            if e_prev is not None:
-                de = (e - e_prev) / (info["t_s"] - t_prev)
-            e_prev, t_prev = e, info["t_s"]
-        force = R @ (kp * e + kd * de) if e_prev is not None else np.zeros(2)
-        obs, reward, terminated, truncated, info = env.step(force)
-        done = terminated or truncated
+    obs, reward, terminated, truncated, info = env.step(np.zeros(2))   # a Cartesian force [N]
 """
 
 from __future__ import annotations

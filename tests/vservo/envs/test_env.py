@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -238,28 +239,24 @@ def test_render_is_the_video_overlay(make_env):
     assert ring[0] > 150 and ring[2] < 100   # the measured centroid's red circle
 
 
-def test_user_cartesian_pd_reaches_the_target(make_env):
-    env = make_env(duration_s=1.3)
-    # --- the README's example: a Cartesian PD on the image features -------------------------
-    R = env.unwrapped.image_to_world          # image error [px] -> direction in the robot's plane
-    kp, kd = 0.08, 0.01                        # N/px, N·s/px
-    obs, info = env.reset(seed=0)
-    e_prev, t_prev, de = None, 0.0, np.zeros(2)
+def test_the_readmes_cartesian_pd_reaches_the_target(monkeypatch):
+    # the README's own Gymnasium example, run as written (a user's Cartesian PD on the image features);
+    # gym.make is wrapped only to record each step's image error
+    readme = (Path(__file__).resolve().parents[3] / "README.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", readme, flags=re.DOTALL) if "gymnasium" in b)
     errors_px = []
-    done = False
-    while not done:
-        e = obs["reference_px"] - obs["features_px"]          # image error [px]
-        if info["frames"] and obs["valid"]:                    # a new frame: difference the error
-            if e_prev is not None:
-                de = (e - e_prev) / (info["t_s"] - t_prev)
-            e_prev, t_prev = e, info["t_s"]
-        force = R @ (kp * e + kd * de) if e_prev is not None else np.zeros(2)
-        obs, reward, terminated, truncated, info = env.step(force)
-        done = terminated or truncated
-        errors_px.append((info["t_s"], info["image_error_px"]))
-    # ------------------------------------------------------------------------------------------
+
+    class Record(gym.Wrapper):
+        def step(self, action):
+            out = self.env.step(action)
+            errors_px.append((out[4]["t_s"], out[4]["image_error_px"]))
+            return out
+    real_make = gym.make
+    monkeypatch.setattr(gym, "make", lambda *a, **k: Record(real_make(*a, **k)))
+    ns: dict = {}
+    exec(compile(block, "README.md", "exec"), ns)
+    assert ns["truncated"] and not ns["terminated"]
     t, err = np.array(errors_px).T
-    assert truncated and not terminated
     assert err.max() > 5.0                                     # the reference moved away first ...
     assert err[(t > 1.0) & (t < 1.25)].max() < 0.01            # ... and the marker is on it before v switches
 
