@@ -3,7 +3,8 @@
 The first run after an install compiles vservo's kernels (the renderer, the
 tracker, the Chipmunk substep loop) and caches them; a later run only loads
 them.  :func:`compile_timer` measures the compilation that happens inside its
-``with`` block from numba's own ``numba:compile`` events, so a run can report
+``with`` block from numba's own ``numba:compile`` events (on the
+``time.perf_counter`` clock), so a run can report
 ``compile_s`` beside a real-time factor that does not count it.
 """
 
@@ -32,16 +33,9 @@ def compile_timer() -> Iterator[CompileTime]:
     except ImportError:  # no numba: nothing is compiled
         yield out
         return
-    with event.install_recorder("numba:compile") as rec:
+    # numba's TimingListener counts the outermost start..end pairs (nested
+    # compilations once) on the same clock as time.perf_counter, so the figure
+    # can be compared with a wall time measured around the block.
+    with event.install_listener("numba:compile", event.TimingListener()) as timer:
         yield out
-    depth, start, total = 0, 0.0, 0.0
-    for t, ev in rec.buffer:  # the outermost start..end pairs: the union of the compile intervals
-        if ev.is_start:
-            if depth == 0:
-                start = t
-            depth += 1
-        elif ev.is_end and depth > 0:
-            depth -= 1
-            if depth == 0:
-                total += t - start
-    out.seconds = total
+    out.seconds = timer.duration if timer.done else 0.0
