@@ -4,8 +4,10 @@
   against the same configuration stepped through ``gymnasium.make("vservo/Square-v0",
   action_type="torque")`` by :class:`vservo.envs.IBVSPIDPolicy` at ``agent_dt_s = 1 ms``
   (the same law, the same log: the difference is the environment's and the
-  policy's own work), interleaved repeats, medians; ``env_to_runner =
-  env / runner`` (the overhead is ``100 (env_to_runner − 1)`` %);
+  policy's own work), interleaved repeats; ``env_to_runner`` is the median
+  over the repeats of ``env / runner`` within a repeat (the two runs of a
+  repeat are back to back, so a busy moment of a shared machine hits both
+  alike), and the overhead is ``100 (env_to_runner − 1)`` %;
 * **vector**: ``gymnasium.make_vec(..., vectorization_mode="async")`` with
   ``num_envs`` worker processes and a zero force, environment steps per wall
   second over all workers (building the environments is not timed), and one
@@ -60,8 +62,9 @@ def overhead(duration_s: float = 2.0, repeats: int = 3) -> dict:
         r.append(runner())
         e.append(stepped())
     env.close()
-    rm, em = statistics.median(r), statistics.median(e)
-    return {"runner_us_per_sim_ms": rm, "env_us_per_sim_ms": em, "env_to_runner": em / rm,
+    ratios = [ei / ri for ei, ri in zip(e, r)]
+    return {"runner_us_per_sim_ms": statistics.median(r), "env_us_per_sim_ms": statistics.median(e),
+            "env_to_runner": statistics.median(ratios), "ratios": ratios,
             "duration_s": duration_s, "repeats": repeats, "all_runner": r, "all_env": e}
 
 

@@ -11,7 +11,7 @@ loading its cached kernels and other one-off costs).  The per-update figures reu
 :mod:`benchmarks.bench_camera`); the accuracy figures repeat the robots tests'
 comparisons of the pymunk plants against the analytic models
 (:mod:`robots.reference`) at the plants' default settings.  The Gymnasium
-figures (:mod:`benchmarks.bench_gym`, with the ``gym`` extra) compare
+figures (:mod:`experiments.benchmarks.bench_gym`, with the ``gym`` extra) compare
 stepping ``vservo/Square-v0`` with the IBVS-PID policy at 1 ms against the
 runner, and measure the async vector environment's throughput.
 """
