@@ -5,7 +5,7 @@ Public names::
     PinholeCamera                       camera.pinhole   full OpenCV model, .planar(), .handedness
     RenderStyle, Renderer               camera.render    marker disc, links, target, blur, noise
     TrackerParams, TrackResult, Tracker camera.tracker   threshold + moments centroid, ROI
-    FrameFaults, CameraSensor           camera.sensor    the Sensor of vservo/interfaces.py
+    FrameFaults, CameraSensor           camera.sensor    the Sensor of vservo/contracts.py
     FrameSource, VideoFileSource, ImageFolderSource, DeviceSource, open_source   camera.sources
     Recorder, read_sidecar, sidecar_path                 camera.record
     FeatureTable, track_source, write_features_csv, read_features_csv   camera.replay

@@ -1,7 +1,7 @@
 """The synthetic camera sensor: render + track, or ground truth, with fault injection.
 
 :class:`CameraSensor` implements the ``Sensor`` protocol of
-``vservo/interfaces.py``::
+``vservo/contracts.py``::
 
     frame_period_s, exposure_s, latency_s, blur_samples   (attributes)
     reset(rng)
@@ -91,7 +91,7 @@ def _all_finite(P: np.ndarray) -> bool:
 
 
 class CameraSensor:
-    """Synthetic camera + tracker satisfying ``vservo.interfaces.Sensor``.
+    """Synthetic camera + tracker satisfying ``vservo.contracts.Sensor``.
 
     Parameters
     ----------

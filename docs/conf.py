@@ -49,7 +49,7 @@ napoleon_use_ivar = True
 autosummary_generate = True
 autosummary_imported_members = False
 # Every object is documented once, in the module that defines it: a module's ``__all__`` may re-export names
-# from other modules (``vservo.certificate``, ``vservo.envs``, ``vservo.interfaces``), and documenting them again
+# from other modules (``vservo.certificate``, ``vservo.envs``), and documenting them again
 # there would give every cross-reference to them two targets.
 autodoc_default_options = {
     "members": True,

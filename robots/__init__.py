@@ -7,7 +7,7 @@ floats) plus a pymunk plant built from the same frozen parameter set::
     fb = robots.five_bar()                 # FiveBarParams() defaults (seed 000)
     q = fb.ik((0.0775, 0.35))              # (θ2, θ5) [rad]
     M, b = fb.mass_matrix(q), fb.bias(q, [0.1, 0.0])
-    plant = fb.plant(physics_dt_s=1e-4)    # vservo.interfaces.Plant
+    plant = fb.plant(physics_dt_s=1e-4)    # vservo.contracts.Plant
 
     r = robots.three_rrr()
     q, alpha = r.ik_arms(r.workspace_center())  # active absolute, passive relative [rad]

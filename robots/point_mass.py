@@ -58,7 +58,7 @@ class PointMassParams:
 class PointMassPlant:
     """A point mass ``m p̈ = τ − b ṗ`` advanced exactly under a held force.
 
-    Implements ``vservo.interfaces.Plant`` with ``q = p_WE`` [m] and
+    Implements ``vservo.contracts.Plant`` with ``q = p_WE`` [m] and
     ``τ`` [N].  ``steps_taken`` counts substeps and ``applied`` records the
     force of every ``step`` call, which the runner tests use to check holds.
     """

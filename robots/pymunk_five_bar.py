@@ -4,7 +4,7 @@ Four link bodies (cranks 2, 5 and couplers 3, 4; origin at each CG, x along the
 link from its proximal joint) and five pivots with ``error_bias = 0``: ground–2
 at (L1, 0), ground–5 at A = (0, 0), 2–3 at B, 5–4 at D and 3–4 at P.  The
 actuator torques act on the cranks (the reaction on the static ground is
-dropped, which is exact).  Implements :class:`vservo.interfaces.Plant`.
+dropped, which is exact).  Implements :class:`vservo.contracts.Plant`.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ Six link bodies (origin at each CG, uniform bars: CG at L/2), three ground
 pivots at ``B_i``, three elbow pivots and two pins that join the distal tips
 directly (distal 1–2 and 1–3; a light hub body would open 0.5 mm gaps).
 The reflected rotor inertia ``J_r N²`` is added to each proximal body.  No
-gravity (horizontal plane).  Implements :class:`vservo.interfaces.Plant`.
+gravity (horizontal plane).  Implements :class:`vservo.contracts.Plant`.
 """
 
 from __future__ import annotations

@@ -238,7 +238,7 @@ def check_handedness(estimate: PlanarCamera, true_camera: PlanarCamera, *, key: 
 
 
 class IBVSPID:
-    """IBVS-PID controller implementing :class:`vservo.interfaces.Controller`.
+    """IBVS-PID controller implementing :class:`vservo.contracts.Controller`.
 
     Parameters
     ----------

@@ -15,7 +15,7 @@ state read between steps) or run to the end (``run``; :func:`run_loop` is that
 thin loop).  Its per-tick parts are small named pieces: the camera's hold and
 delay (:class:`_Camera`), and the control tick's checks, encoders,
 controller, saturation and log row (:class:`_Control`).  The controller is
-one pluggable piece: any :class:`~vservo.interfaces.Controller`, including
+one pluggable piece: any :class:`~vservo.contracts.Controller`, including
 one whose torque is set from outside between steps (``vservo.envs``).
 """
 
@@ -32,8 +32,8 @@ import numpy as np
 from vsbase.actuators import clip_torques
 from vsbase.errors import ParameterError, RunInterrupted, SimulationDiverged
 from vsbase.params import check_choice, check_multiple, check_nonnegative, check_positive
+from vservo.contracts import Controller, Measurement, Plant, Sensor
 from vservo.encoders import VELOCITY_MODES, EncoderReader
-from vservo.interfaces import Controller, Measurement, Plant, Sensor
 from vservo.progress import Progress
 from vservo.runlog import RunLog
 from vservo.safety import SafetyRegion

@@ -25,7 +25,7 @@ import numpy as np
 
 
 class ZeroController:
-    """A controller (``vservo.interfaces.Controller``) that commands zero torque."""
+    """A controller (``vservo.contracts.Controller``) that commands zero torque."""
 
     log_columns: tuple[str, ...] = ()
 

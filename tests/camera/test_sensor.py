@@ -8,7 +8,7 @@ import pytest
 from camera import CameraSensor, FrameFaults, PinholeCamera, RenderStyle
 from vsbase.errors import ParameterError
 from vsbase.measurement import Measurement
-from vservo.interfaces import Sensor  # tests may import vservo; the camera package does not
+from vservo.contracts import Sensor  # tests may import vservo; the camera package does not
 
 CAM = PinholeCamera.looking_down((0.0, 0.0), height_m=0.5, scale_px_per_m=1800.0, fps=250.0,
                                  exposure_s=2e-3, latency_s=4e-3)

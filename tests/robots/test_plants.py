@@ -11,7 +11,7 @@ import robots
 from robots.params import FiveBarParams
 from robots.reference import simulate_five_bar, simulate_three_rrr
 from vsbase.errors import ParameterError
-from vservo.interfaces import Plant
+from vservo.contracts import Plant
 
 HOLD_S = 0.01     # torque hold of the comparisons: 100 ticks of 1e-4 s, 30 substeps of 1/3 ms
 GAP_MAX_M = 1e-5  # loop-closure gap limit: 0.01 mm (issue 3)

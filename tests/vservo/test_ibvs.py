@@ -197,7 +197,7 @@ def test_anti_windup_and_gravity_compensation():
 
 
 def test_protocol_conformance():
-    from vservo.interfaces import Controller
+    from vservo.contracts import Controller
     ctrl, _, _ = make()
     assert isinstance(ctrl, Controller)
     assert len(ctrl.log_values()) == len(ctrl.log_columns)

@@ -1,6 +1,6 @@
 """A controller whose command comes from outside the loop: an agent's joint torques or Cartesian force.
 
-:class:`ExternalAction` is a :class:`vservo.interfaces.Controller` like any
+:class:`ExternalAction` is a :class:`vservo.contracts.Controller` like any
 other, so the runner treats it as it treats IBVS-PID: it reads the encoders
 for it, saturates its torque at the actuator limits and logs it.  Between
 :meth:`vservo.loop.Simulator.step` calls the command is set with
