@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -176,8 +177,10 @@ def test_a_bug_in_the_loop_propagates(make_env, monkeypatch):
     ({"torque_penalty": -1.0}, "torque_penalty = -1.0 is not allowed"),
 ])
 def test_bad_keyword_arguments_give_clear_errors(kwargs, match):
-    with pytest.raises(ParameterError, match=match):
-        gym.make("vservo/Square-v0", **kwargs)
+    with warnings.catch_warnings():   # gymnasium.make warns of an unlisted render_mode before the env refuses it
+        warnings.simplefilter("ignore", UserWarning)
+        with pytest.raises(ParameterError, match=match):
+            gym.make("vservo/Square-v0", **kwargs)
 
 
 def test_bad_actions_are_refused(make_env):
