@@ -61,10 +61,11 @@ def machine() -> dict:
 def reference_loop_ms() -> float:
     """Wall time [ms] of a fixed pure-Python loop (300,000 ``math.sin`` additions).
 
-    A shared machine's speed drifts from minute to minute (on the 2-core
-    reference machine this loop takes about 19 ms when it is quiet and up to
-    about 32 ms when it is not); the suite times it before each real-time case,
-    so that a slow figure can be told from a slow moment.
+    A shared machine's speed drifts from minute to minute, and machines differ
+    (on the 2-core machine the targets were set on, this loop took about 19 ms
+    when it was quiet and up to about 32 ms when it was not); the suite times
+    it before each real-time case, so that a slow figure can be told from a
+    slow moment or a slow machine.
     """
     import math
     t0 = time.perf_counter()
@@ -320,7 +321,8 @@ def format_table(r: dict) -> str:
     rl = m.get("reference_loop_ms")
     if rl:
         head += (f"\nmachine speed: the reference loop took {rl['min']:.0f}–{rl['max']:.0f} ms before the real-time "
-                 "cases (about 19 ms on the quiet reference machine; slower means a busy moment)")
+                 "cases (about 19 ms on the machine the targets were set on; longer means a slower or busier machine, "
+                 "and the real-time factors drop with it)")
     lines = [head, f"{'quantity':<{w}}  {'measured':>{v}}  target"]
     lines += [f"{a:<{w}}  {b:>{v}}  {c}" for a, b, c in body]
     s = r["accuracy"]["settings"]
