@@ -11,7 +11,11 @@ value ``y0`` (measured at the switch) and new level ``r``:
 
 A segment cut short by the end of the run is left out; the first segment
 (from the initial condition, shorter than a half-period when the wave has a
-phase) counts only towards the steady-state error.
+phase) counts only towards the steady-state error.  ``measured_segments`` is
+the number of segments the step metrics were measured on: with none (a run
+shorter than its first complete segment after a switch), rise, overshoot and
+settling are NaN because nothing was measured, not because the response never
+rose or settled.
 """
 
 from __future__ import annotations
@@ -106,6 +110,7 @@ def square_metrics(t: np.ndarray, y: np.ndarray, valid: np.ndarray, reference: S
         "overshoot_pct": mean("overshoot_pct"),
         "settling_time_s": mean("settling_time_s"),
         "unsettled_segments": unsettled,
+        "measured_segments": len(segs),
         "steady_state_error_px": float(np.mean(sse)) if sse else math.nan,
         "max_error_before_switch_px": float(np.max(before)) if before else math.nan,
         "segments": segs,

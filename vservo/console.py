@@ -5,7 +5,9 @@ The summary keys carry their unit as a suffix (``settling_time_s``,
 and its value into a label and a printed value with that unit, scaled where
 the SI unit would hide the figure (``max_path_error_m = 6.3e-5`` prints as
 ``0.063 mm``).  A missing value (``None`` in ``summary.json``, NaN in memory)
-prints as ``never`` for a time that was never reached and ``–`` otherwise.
+prints as ``never`` for a time that was measured and never reached, and ``–``
+otherwise, among them a time that was not measured at all (a square run with
+``measured_segments = 0``: no complete segment after a switch of the reference).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-__all__ = ["quantity", "format_number", "summary_lines", "table", "round_sig", "RUN_KEYS"]
+__all__ = ["quantity", "format_number", "summary_lines", "table", "round_sig", "RUN_KEYS", "NOT_MEASURED_NOTE"]
 
 #: the run-level keys printed before an experiment's own headline metrics
 RUN_KEYS = ("status", "certified", "simulated_s", "wall_s", "compile_s", "realtime_factor", "frames",
@@ -61,16 +63,28 @@ def format_number(v: Any, digits: int = 4) -> str:
     return f"{v:.{digits - 1}e}"
 
 
-def _missing(key: str) -> str:
-    return "never" if key.endswith("_time_s") else "–"
+#: the note printed under a summary or a table where a time shows "–" because nothing was measured
+NOT_MEASURED_NOTE = ("– not measured: the run has no complete segment after a switch of the square reference "
+                     "(lengthen duration_s)")
+
+
+def _not_measured(context: dict | None) -> bool:
+    """Whether ``context`` (a summary or a sweep row) says its step metrics were measured on nothing."""
+    return context is not None and context.get("measured_segments", None) == 0
+
+
+def _missing(key: str, context: dict | None = None) -> str:
+    if key.endswith("_time_s") and not _not_measured(context):
+        return "never"
+    return "–"
 
 
 def _is_missing(v: Any) -> bool:
     return v is None or (isinstance(v, float) and math.isnan(v))
 
 
-def _parts(key: str, value: Any) -> tuple[str, str, str]:
-    """``(label, value text, unit)`` of a summary entry."""
+def _parts(key: str, value: Any, context: dict | None = None) -> tuple[str, str, str]:
+    """``(label, value text, unit)`` of a summary entry (``context``: the summary or row it belongs to)."""
     if key in _SPECIAL:
         label, unit, k = _SPECIAL[key]
     else:
@@ -83,7 +97,7 @@ def _parts(key: str, value: Any) -> tuple[str, str, str]:
 
     def one(x: Any) -> str:
         if _is_missing(x):
-            return _missing(key)
+            return _missing(key, context)
         if isinstance(x, bool):
             return "yes" if x else "no"
         if isinstance(x, (int, float)):
@@ -92,19 +106,20 @@ def _parts(key: str, value: Any) -> tuple[str, str, str]:
     if isinstance(value, (list, tuple)):
         return label, " / ".join(one(x) for x in value), unit
     if _is_missing(value):
-        return label, _missing(key), ""
+        return label, _missing(key, context), ""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return label, one(value), ""
     return label, one(value), unit
 
 
-def quantity(key: str, value: Any) -> tuple[str, str]:
+def quantity(key: str, value: Any, context: dict | None = None) -> tuple[str, str]:
     """``(label, printed value with unit)`` for a summary entry.
 
     ``quantity("max_path_error_m", 6.3e-5)`` is ``("max path error", "0.063 mm")``;
-    ``quantity("settling_time_s", None)`` is ``("settling time", "never")``.
+    ``quantity("settling_time_s", None)`` is ``("settling time", "never")``, and
+    ``("settling time", "–")`` when ``context`` (the summary) has ``measured_segments = 0``.
     """
-    label, text, unit = _parts(key, value)
+    label, text, unit = _parts(key, value, context)
     return label, f"{text} {unit}".rstrip()
 
 
@@ -126,9 +141,13 @@ def summary_lines(summary: dict, keys: Iterable[str] | None = None, indent: str 
     """The aligned ``label  value unit`` lines of a run's summary (only the fields that apply)."""
     if keys is None:
         keys = [*RUN_KEYS, *summary.get("headline", [])]
-    rows = [quantity(k, summary[k]) for k in keys if _applies(k, summary)]
+    keys = [k for k in keys if _applies(k, summary)]
+    rows = [quantity(k, summary[k], summary) for k in keys]
     width = max((len(label) for label, _ in rows), default=0)
-    return [f"{indent}{label:<{width}}  {text}" for label, text in rows]
+    lines = [f"{indent}{label:<{width}}  {text}" for label, text in rows]
+    if _not_measured(summary) and any(k.endswith("_time_s") and _is_missing(summary[k]) for k in keys):
+        lines.append(f"{indent}{NOT_MEASURED_NOTE}")
+    return lines
 
 
 def table(rows: Sequence[dict], columns: Sequence[str], indent: str = "  ", raw: Sequence[str] = ()) -> list[str]:
@@ -141,9 +160,12 @@ def table(rows: Sequence[dict], columns: Sequence[str], indent: str = "  ", raw:
     units = ["" if c in plain else (f"[{_parts(c, 1.0)[2]}]" if _parts(c, 1.0)[2] else "") for c in columns]
     # a key a row does not have (a refused point has no metrics): "–"; a key with no value: "never" or "–"
     cells = [["–" if c not in r else str(r[c]) if c in plain or isinstance(r[c], str)
-              else _parts(c, r[c])[1] for c in columns] for r in rows]
+              else _parts(c, r[c], r)[1] for c in columns] for r in rows]
     widths = [max(len(h), len(u), *(len(x[i]) for x in cells)) for i, (h, u) in enumerate(zip(head, units))]
 
     def line(items):
         return (indent + "  ".join(x.ljust(w) for x, w in zip(items, widths))).rstrip()
-    return [line(head), *([line(units)] if any(units) else []), *(line(x) for x in cells)]
+    note = any(_not_measured(r) and c.endswith("_time_s") and c in r and _is_missing(r[c])
+               for r in rows for c in columns if c not in plain)
+    return [line(head), *([line(units)] if any(units) else []), *(line(x) for x in cells),
+            *([f"{indent}{NOT_MEASURED_NOTE}"] if note else [])]

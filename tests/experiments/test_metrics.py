@@ -62,3 +62,17 @@ def test_raw_levels_are_the_reference_s_own():
     want = np.array([ref.xy(tk) for tk in t])
     np.testing.assert_array_equal(p.raw_px(t), want)
     assert len(np.unique(want[:, 0])) == 2 and len(np.unique(want[:, 1])) == 2
+
+
+def test_square_metrics_count_the_measured_segments():
+    # a run that ends before its first complete segment after a switch measured nothing; a full run did
+    dt, f = 1e-3, 0.2
+    ref = SquareWaveParams(center_px=(64.0, 64.0), amplitude_px=(16.0, 16.0), frequency_hz=(f, f),
+                           phase_rad=(0.0, math.pi / 2), prefilter_rad_s=0.0)
+    for duration, expected in ((2.0, 0), (10.0, 6)):
+        t = np.arange(0, duration + dt / 2, dt)
+        y = ref.raw_px(t).astype(float)
+        m = square_metrics(t, y, np.ones(len(t), bool), ref)
+        assert m["measured_segments"] == expected == len(m["segments"])
+        if expected == 0:
+            assert math.isnan(m["rise_time_s"]) and math.isnan(m["settling_time_s"])
