@@ -1,17 +1,21 @@
 """Human-readable text of a certificate (:class:`vservo.certificate_types.Certificate`).
 
-Every number carries its unit and a rounding suited to it; a failed condition
-says by how much, where ``a`` alone would make it pass (an interval when it is
-one), or "none" and what else would help.
+Every number carries its unit and a rounding suited to it; a condition reads
+as what was found against what is needed (``ρ = 1.0388 ≥ 1 (need < 1)`` when
+it fails, ``ρ = 0.99997 < 1`` when it holds); a failed condition says by how
+much, where ``a`` alone would make it pass (an interval when it is one), or
+"none" and what else would help.
 """
 
 from __future__ import annotations
 
 import math
 
-__all__ = ["format_certificate", "fmt"]
+__all__ = ["format_certificate", "fmt", "fmt_rho"]
 
 _RELATION = {">": ">", "<": "<", ">=": "≥", "==": "="}
+#: the relation that holds when ``value <relation> threshold`` does not
+_NEGATION = {">": "≤", "<": "≥", ">=": "<", "==": "≠"}
 
 
 def fmt(v, units: str = "", digits: int = 4) -> str:
@@ -73,22 +77,65 @@ def _hint(c, cert) -> str:
     return ""
 
 
+def fmt_rho(rho: float) -> str:
+    """A spectral radius with the decimals that show its distance from 1 (2 significant digits of it, ≥ 4).
+
+    ``1.038807`` → ``1.0388``, ``0.99997`` → ``0.999970``, ``0.989185`` → ``0.9892``.
+    """
+    if not math.isfinite(rho):
+        return fmt(rho)
+    gap = abs(1.0 - rho)
+    decimals = 4 if gap == 0.0 else min(12, max(4, 1 - math.floor(math.log10(gap))))
+    return f"{rho:.{decimals}f}"
+
+
+def _compare(c, value: str, threshold: str) -> str:
+    """``value <relation> threshold`` when ``c`` holds, else what was found and what is needed."""
+    if c.passed:
+        return f"{value} {_RELATION[c.relation]} {threshold}"
+    return f"{value} {_NEGATION[c.relation]} {threshold} (need {_RELATION[c.relation]} {threshold})"
+
+
 def _value_text(c) -> str:
     if c.name == "sampled_data_stable":
-        return f"ρ = {c.value:.6f} < 1"
+        return _compare(c, f"ρ = {fmt_rho(c.value)}", "1")
     if c.name == "positivity":
         return "a, k1, k2 > 0 and k3 ≥ 0" if c.passed else "some of a, k1, k2 ≤ 0 or k3 < 0"
     if c.kind == "lyapunov" and c.units == "":
-        return f"smallest eigenvalue {fmt(c.value)} > 0 (unit-diagonal form)"
+        text = _compare(c, f"smallest eigenvalue {fmt(c.value)}", "0")
+        return f"{text[:-1]}; unit-diagonal form)" if not c.passed else f"{text} (unit-diagonal form)"
     if c.name == "handedness":
         return f"estimate {fmt(c.value, '±')} {'=' if c.passed else '≠'} camera {fmt(c.threshold, '±')}"
     if c.name == "region_of_attraction":
+        if c.details is not None and c.details.level == 0.0 and not c.gating:
+            return "no certified level set (the Lyapunov conditions fail)"
         if c.gating:
-            return f"{fmt(c.value, 'px', 3)} ≥ {fmt(c.threshold, 'px', 3)} required"
+            return "initial error up to " + _compare(c, fmt(c.value, 'px', 3), fmt(c.threshold, 'px', 3))
         return f"initial error up to {fmt(c.value, 'px', 3)}"
     if c.name == "continuous_loop_stable":
-        return f"h = {fmt(c.value, 'px/m', 4)} > {fmt(c.threshold, 'px/m', 4)}"
-    return f"{fmt(c.value, c.units)} {_RELATION[c.relation]} {fmt(c.threshold, c.units)}"
+        if math.isinf(c.threshold):
+            return f"unstable for every h: k3 ≥ 2a³k2 (h = {fmt(c.value, 'px/m', 4)})"
+        return _compare(c, f"h = {fmt(c.value, 'px/m', 4)}", fmt(c.threshold, 'px/m', 4))
+    return _compare(c, fmt(c.value, c.units), fmt(c.threshold, c.units))
+
+
+def _slowest_mode(d, rho: float) -> str:
+    """The slowest mode's time constant, or that it grows when the loop is unstable (ρ ≥ 1)."""
+    if rho >= 1.0 or not math.isfinite(d.slowest_time_constant_s):
+        return f"slowest mode unstable: grows ×{fmt_rho(rho)} every {fmt(1e3 * d.hyperperiod_s, 'ms', 3)}"
+    return f"slowest mode τ = {fmt(d.slowest_time_constant_s, 's', 3)}"
+
+
+def _excursion(roa, halfwidth_px: float) -> list[str]:
+    """The image excursion inside the certified level set, and whether the region's cap bound it."""
+    first = f"image excursion inside the level set ≤ {fmt(roa.excursion_bound_px, 'px', 3)}"
+    if math.isinf(roa.max_initial_error_unbounded_px):
+        return [f"{first}: the level capped at the region's half-width {halfwidth_px:.1f} px",
+                "(without the cap the level set is unbounded)"]
+    if roa.max_initial_error_unbounded_px > roa.max_initial_error_px * (1 + 1e-9):
+        return [f"{first}: the level capped at the region's half-width {halfwidth_px:.1f} px",
+                f"(without the cap: initial errors up to {fmt(roa.max_initial_error_unbounded_px, 'px', 3)})"]
+    return [f"{first} (< the region's half-width {halfwidth_px:.1f} px: the cap does not bind)"]
 
 
 def _mm(p) -> str:
@@ -132,11 +179,9 @@ def format_certificate(cert) -> str:
             d = c.details
             lines.append(f"{pad}worst at {_mm(d.worst_point_m)}, {_px(d.worst_point_px)} in the image; over "
                          f"{fmt(ms * d.hyperperiod_s, 'ms', 3)}")
-            lines.append(f"{pad}slowest mode τ = {fmt(d.slowest_time_constant_s, 's', 3)}; ρ with k3 = 0: "
-                         f"{d.radius_without_integral:.6f}")
-        if c.name == "region_of_attraction" and c.details is not None:
-            lines.append(f"{pad}image excursion inside the level set ≤ {fmt(c.details.excursion_bound_px, 'px', 3)};"
-                         f" without the region cap {fmt(c.details.max_initial_error_unbounded_px, 'px', 3)}")
+            lines.append(f"{pad}{_slowest_mode(d, c.value)}; ρ with k3 = 0: {fmt_rho(d.radius_without_integral)}")
+        if c.name == "region_of_attraction" and c.details is not None and c.details.level > 0.0:
+            lines += [f"{pad}{x}" for x in _excursion(c.details, ctx.region_halfwidth_px)]
         if c.name == "continuous_loop_stable":
             lines.append(f"{pad}and k3 < 2a³k2 = {fmt(an.k3_max_continuous, 'N·s/px', 3)}; the Lyapunov conditions "
                          f"need h ≥ {fmt(an.h_min_lyapunov_px_per_m, 'px/m', 4)}")
