@@ -31,6 +31,17 @@ __all__ = ["FeatureTable", "track_source", "write_features_csv", "read_features_
 
 FEATURE_COLUMNS = ("frame", "t_s", "u_px", "v_px", "valid")
 
+#: a size reason naming the band around the expected area → what to try (before _HINTS)
+_BAND_HINTS = (
+    ("blob too large", "the blob is larger than area_ratio × the marker's expected area (learnt from the first "
+                       "acquisition, or tracker.marker_radius_px): a marker that grows in the image, or a "
+                       "smaller blob acquired first? raise `--set tracker.area_ratio=...` or give "
+                       "`--set tracker.marker_radius_px=...`; a dark marker? `--set tracker.polarity=dark`"),
+    ("blob too small", "the blob is smaller than the marker's expected area / area_ratio (learnt from the first "
+                       "acquisition, or tracker.marker_radius_px): a marker that shrinks in the image, or a "
+                       "larger blob acquired first? raise `--set tracker.area_ratio=...` or give "
+                       "`--set tracker.marker_radius_px=...`"),
+)
 #: reason (its start) → what to try
 _HINTS = (
     ("blob too large", "a dark marker? `--set tracker.polarity=dark`; or a larger marker: raise "
@@ -49,20 +60,34 @@ _HINTS = (
 
 
 def invalid_hint(reason: str) -> str:
-    """The option to try for an invalid frame's ``reason`` ("" when none)."""
+    """The option to try for an invalid frame's ``reason`` ("" when none).
+
+    A size reason points at the limit it names: ``max_area_px``/``min_area_px``, or
+    ``area_ratio`` (the band around the expected marker area) when that one refused the blob.
+    """
+    if "area_ratio" in reason:
+        for start, hint in _BAND_HINTS:
+            if reason.startswith(start):
+                return hint
     for start, hint in _HINTS:
         if reason.startswith(start):
             return hint
     return ""
 
 
-def dominant_reason_warning(counts: dict[str, int], n_frames: int) -> str | None:
-    """A warning when more than half of ``n_frames`` are invalid: the dominant reason and its hint."""
+def dominant_reason_warning(counts: dict[str, int], n_frames: int,
+                            hints: dict[str, str] | None = None) -> str | None:
+    """A warning when more than half of ``n_frames`` are invalid: the dominant reason and its hint.
+
+    ``counts``: invalid frames per reason (its text before `` (``); ``hints``: the hint to give for a
+    reason when its frames' full reasons call for another than :func:`invalid_hint` of the short one
+    (a size limit: ``area_ratio`` rather than ``max_area_px``).
+    """
     invalid = sum(counts.values())
     if n_frames == 0 or invalid * 2 <= n_frames:
         return None
     reason, k = max(counts.items(), key=lambda kv: kv[1])
-    hint = invalid_hint(reason)
+    hint = (hints or {}).get(reason, invalid_hint(reason))
     return (f"{invalid} of {n_frames} frames ({100.0 * invalid / n_frames:.0f} %) are invalid, most of them "
             f"({k}) with \"{reason}\"" + (f" — {hint}" if hint else ""))
 
@@ -159,10 +184,14 @@ def track_source(source: FrameSource, tracker: Tracker | None = None, *,
         table.u_true_px = np.asarray(truth["u_true_px"], float)[idx]
         table.v_true_px = np.asarray(truth["v_true_px"], float)[idx]
     counts: dict[str, int] = {}
+    hint_counts: dict[str, dict[str, int]] = {}   # per reason: how many of its frames call for each hint
     for r in reasons:
         if r:
             key = r.split(" (")[0]
             counts[key] = counts.get(key, 0) + 1
+            per = hint_counts.setdefault(key, {})
+            h = invalid_hint(r)
+            per[h] = per.get(h, 0) + 1
     summary = {
         "source": getattr(source, "path", ""),
         "frames": n,
@@ -177,7 +206,8 @@ def track_source(source: FrameSource, tracker: Tracker | None = None, *,
         "reasons": counts,
         "warnings": list(getattr(source, "warnings", [])),
     }
-    warning = dominant_reason_warning(counts, n)
+    hints = {key: max(per.items(), key=lambda kv: kv[1])[0] for key, per in hint_counts.items()}
+    warning = dominant_reason_warning(counts, n, hints)
     if warning:
         summary["warnings"].append(warning)
     if table.u_true_px is not None:

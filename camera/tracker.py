@@ -456,18 +456,40 @@ class Tracker:
             return TrackResult(np.array([u, v]), True, "", area, thr_report, search)
         return TrackResult(_NAN2, False, self._reason(status, area, n_specks, n_cand), area, thr_report, search)
 
+    def _size_reason(self, status: int, area: int) -> str:
+        """Why a blob's size was refused, naming every limit it broke (the ones :func:`select_blob` applies).
+
+        ``min_area_px``/``max_area_px`` always; with a reference area ``A_ref`` (the expected
+        area: from ``marker_radius_px`` or the first acquisition, then following the marker's
+        measured area) also the band ``A_ref/area_ratio .. A_ref·area_ratio``.
+        """
+        p, crit = self.params, self._crit
+        aref, ratio = float(crit[6]), float(crit[8])
+        if status == TOO_LARGE:
+            word, rel, fixed, lim = "large", ">", "max_area_px", p.max_area_px
+            broke_fixed = area > p.max_area_px
+            band = aref * ratio
+            broke_band = aref > 0.0 and area > band
+            band_text = f"area_ratio × expected area = {ratio:g} × {aref:.1f} = {band:.1f} px"
+        else:
+            word, rel, fixed, lim = "small", "<", "min_area_px", p.min_area_px
+            broke_fixed = area < p.min_area_px
+            band = aref / ratio if aref > 0.0 else 0.0
+            broke_band = aref > 0.0 and area < band
+            band_text = f"expected area / area_ratio = {aref:.1f} / {ratio:g} = {band:.1f} px"
+        limits = ([f"{fixed} = {lim:g}"] if broke_fixed else []) + ([band_text] if broke_band else [])
+        expected = f", expected ≈ {aref:.0f} px" if aref > 0.0 and not broke_band else ""
+        return f"blob too {word} ({area} px {rel} " + f" and {rel} ".join(limits) + f"{expected})"
+
     def _reason(self, status: int, area: int, n_specks: int, n_cand: int) -> str:
         p, info, crit = self.params, self._info, self._crit
-        ref = f", expected ≈ {self._aref:.0f} px" if self._aref > 0.0 else ""
         if status == NO_BLOB:
             reason = "no blob above the threshold"
         elif status == AMBIGUOUS:
             reason = (f"ambiguous: two equally plausible blobs at ({info[2]:.1f}, {info[3]:.1f}) and "
                       f"({info[0]:.1f}, {info[1]:.1f}) px (give the start with tracker.init_px = [u, v])")
-        elif status == TOO_SMALL:
-            reason = f"blob too small ({area} px < min_area_px = {p.min_area_px:g}{ref})"
-        elif status == TOO_LARGE:
-            reason = f"blob too large ({area} px > max_area_px = {p.max_area_px:g}{ref})"
+        elif status == TOO_SMALL or status == TOO_LARGE:
+            reason = self._size_reason(status, area)
         elif status == ROI_BORDER:
             reason = "blob touches the ROI border"
         elif status == IMAGE_BORDER:

@@ -16,6 +16,7 @@ from camera import (
     ImageFolderSource,
     PinholeCamera,
     Recorder,
+    Renderer,
     RenderStyle,
     Tracker,
     VideoFileSource,
@@ -254,3 +255,31 @@ def test_recorder_rejects_bad_input(tmp_path):
         rec.write(np.zeros((16, 16), np.uint8), 0.0)
         with pytest.raises(ParameterError, match="t_s"):
             rec.write(np.zeros((16, 16), np.uint8), 0.0)          # not increasing
+
+
+class _Frames:
+    """A frame source from a list of frames (what track_source reads of a source)."""
+
+    def __init__(self, frames, fps=100.0):
+        self.frames, self.fps = frames, fps
+
+    def __iter__(self):
+        return ((i, i / self.fps, f) for i, f in enumerate(self.frames))
+
+
+def test_the_dominant_size_reason_points_at_the_limit_that_fired():
+    from camera.replay import invalid_hint
+    # a marker that doubles its radius after 5 frames: refused by area_ratio × its learnt area, not max_area_px
+    cam = PinholeCamera(fx=100.0, fy=100.0, cx=0.0, cy=0.0, width=96, height=96)
+    ren = Renderer(cam, RenderStyle())
+    frames = [ren.render_px(np.array([(48.0, 48.0)]), 4.5 if k < 5 else 9.0).copy() for k in range(20)]
+    table = track_source(_Frames(frames), Tracker())
+    assert table.valid.sum() == 5
+    (warning,) = table.summary["warnings"]
+    assert '"blob too large"' in warning and "tracker.area_ratio" in warning and "max_area_px" not in warning
+    assert table.summary["reasons"] == {"blob too large": 15}      # the summary's keys are unchanged
+    # a reason naming max_area_px keeps the max_area_px hint
+    assert "tracker.max_area_px" in invalid_hint("blob too large (6000 px > max_area_px = 5000, expected ≈ 66 px)")
+    assert "tracker.area_ratio" in invalid_hint("blob too small (20 px < expected area / area_ratio = "
+                                                "64.0 / 2 = 32.0 px)")
+    assert "tracker.min_area_px" in invalid_hint("blob too small (9 px < min_area_px = 16)")

@@ -232,3 +232,27 @@ def test_median_prefilter_sees_through_salt_and_pepper():
         errs.append(np.hypot(*(res.uv_px - uv)))
     assert np.sqrt(np.mean(np.square(errs))) < 0.15
     assert np.sqrt(np.mean(np.square(errs))) < np.sqrt(np.mean(np.square(plain_errs)))
+
+
+@pytest.mark.parametrize("backend", ["compiled", "opencv"])
+def test_a_size_refusal_names_the_limit_that_refused_the_blob(backend):
+    # the learnt area (≈ 64 px) × area_ratio refuses a disc that has grown to r = 7 px (≈ 154 px), far below
+    # max_area_px: the reason names area_ratio and the band it applied, not max_area_px
+    tr = Tracker(TrackerParams(backend=backend))
+    assert tr.track(_frame([(60.0, 60.0)])).valid
+    aref = tr.marker_area_px
+    big = tr.track(_frame([(60.0, 60.0)], radius_px=7.0))
+    assert not big.valid and big.reason.startswith("blob too large"), big.reason
+    assert f"area_ratio × expected area = 2 × {aref:.1f} = {2 * aref:.1f} px" in big.reason
+    assert "max_area_px" not in big.reason
+    # the small side: a given marker radius of 7 px refuses the 4.5 px disc by the band, not by min_area_px
+    tr = Tracker(TrackerParams(backend=backend, marker_radius_px=7.0))
+    small = tr.track(_frame([(60.0, 60.0)]))
+    assert small.reason.startswith("blob too small") and "expected area / area_ratio" in small.reason
+    assert "min_area_px" not in small.reason
+    # the fixed limit, when it is the one that fired, is still named (with the expected area beside it)
+    tr = Tracker(TrackerParams(backend=backend, threshold_mode="fixed", max_area_px=1000.0, area_ratio=100.0))
+    assert tr.track(_frame([(60.0, 60.0)])).valid
+    huge = tr.track(_frame([(60.0, 60.0)], radius_px=30.0))
+    assert huge.reason.startswith("blob too large") and "max_area_px = 1000, expected ≈" in huge.reason
+    assert "area_ratio" not in huge.reason
