@@ -256,3 +256,35 @@ def test_a_size_refusal_names_the_limit_that_refused_the_blob(backend):
     huge = tr.track(_frame([(60.0, 60.0)], radius_px=30.0))
     assert huge.reason.startswith("blob too large") and "max_area_px = 1000, expected ≈" in huge.reason
     assert "area_ratio" not in huge.reason
+
+
+def test_what_the_readme_says_of_bright_blobs_at_acquisition_and_after_an_occlusion():
+    """README ("What it cannot know on its own"): a static square larger than the marker is acquired
+    instead of it without a size; ``marker_radius_px`` or ``init_px`` puts the track on the marker; small
+    glints are ignored; after an occlusion a marker-sized blob is re-acquired and kept."""
+    from tests.camera import footage as fg
+
+    rng = np.random.default_rng(3)
+    truth = fg.path(60)
+
+    def frames(square_px, hide=()):
+        out = []
+        for k, (u, v) in enumerate(truth):
+            img = fg.frame(fg.flat(), [] if k in hide else [(u, v, fg.R_PX)], rng=rng)
+            img[6:6 + square_px, 6:6 + square_px] = 250
+            out.append(img)
+        return out
+
+    def errors(params, fr):
+        tr = Tracker(params)
+        res = [tr.track(f) for f in fr]
+        return np.array([np.hypot(*(r.uv_px - t)) if r.valid else np.nan for r, t in zip(res, truth)])
+
+    big = frames(12)
+    assert np.all(errors(TrackerParams(), big) > 20)                          # the square, every frame
+    assert np.all(errors(TrackerParams(marker_radius_px=fg.R_PX), big) < 0.3)  # the marker
+    assert np.all(errors(TrackerParams(init_px=tuple(truth[0])), big) < 0.3)
+    assert np.all(errors(TrackerParams(), frames(5)) < 0.3)                    # a small glint: ignored
+    # the marker hidden for longer than coast_frames: the marker-sized square (10×10 px) takes over for good
+    e = errors(TrackerParams(marker_radius_px=fg.R_PX), frames(10, hide=range(20, 30)))
+    assert np.all(e[:20] < 0.3) and np.all(e[30:] > 20)

@@ -180,3 +180,25 @@ def test_replay_writes_undistorted_coordinates_with_lens_intrinsics(tmp_path):
     with (out2 / "features.csv").open() as fh:
         rows2 = list(csv.DictReader(fh))
     assert [r["u_undist_px"] for r in rows2] == [r["u_undist_px"] for r in rows]
+
+
+def test_replay_without_the_sidecar_maps_the_force_at_the_robots_home_configuration(run_exp, tmp_path):
+    """README (Replay): without the lab's ``*.frames.csv`` every tick uses the robot's home configuration,
+    so the torques are one fixed linear map of the force; with it they follow the recorded positions."""
+    import shutil
+
+    o = run_exp("square", ["duration_s=0.3"], video=True)
+    bare = tmp_path / "bare.avi"
+    shutil.copy(o.out_dir / "camera_raw.avi", bare)             # no bare.frames.csv beside it
+
+    def residual(video, out):
+        assert cli.main(["replay", str(video), "--out", str(out), "--set", "controller.robot=three_rrr"]) == 0
+        with (out / "controller_log.csv").open() as fh:
+            rows = [r for r in csv.DictReader(fh)]
+        u = np.array([[float(r["ux_N"]), float(r["uy_N"])] for r in rows])
+        tau = np.array([[float(r[f"tau{i}"]) for i in (1, 2, 3)] for r in rows])
+        A, *_ = np.linalg.lstsq(u, tau, rcond=None)
+        return np.max(np.abs(tau - u @ A)) / np.max(np.abs(tau))
+
+    assert residual(bare, tmp_path / "bare") < 1e-6                      # one map: the home configuration
+    assert residual(o.out_dir / "camera_raw.avi", tmp_path / "side") > 1e-4   # the map moves with the robot
