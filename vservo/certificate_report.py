@@ -63,6 +63,7 @@ def _hint(c, cert) -> str:
     if c.name in ("V_positive_definite", "Vdot_negative_definite", "region_of_attraction"):
         h_min = an.h_min_lyapunov_px_per_m
         return ("a larger camera scale would help: the Lyapunov conditions need h ≥ " + fmt(h_min, "px/m", 4)
+                + " over this region (smaller in metres at a larger h)"
                 if h_min is not None else "no camera scale up to 1e7 px/m satisfies them: change k1, k2 or k3")
     if c.name == "sampled_data_stable":
         return "a higher frame rate, less latency or a shorter exposure would help, or smaller k1, k2"
@@ -184,7 +185,7 @@ def format_certificate(cert) -> str:
             lines += [f"{pad}{x}" for x in _excursion(c.details, ctx.region_halfwidth_px)]
         if c.name == "continuous_loop_stable":
             lines.append(f"{pad}and k3 < 2a³k2 = {fmt(an.k3_max_continuous, 'N·s/px', 3)}; the Lyapunov conditions "
-                         f"need h ≥ {fmt(an.h_min_lyapunov_px_per_m, 'px/m', 4)}")
+                         f"need h ≥ {fmt(an.h_min_lyapunov_px_per_m, 'px/m', 4)} over this region")
             lines.append(f"{pad}(the paper's worst-case form: {fmt(an.h_min_paper_worst_case_px_per_m, 'px/m', 4)})")
             lines.append(f"{pad}the paper's conditions are sufficient, not necessary, and stricter: they certify "
                          f"{100 * an.lyapunov_share_of_stable_plane:.0f} %")

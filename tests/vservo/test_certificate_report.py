@@ -77,3 +77,15 @@ def test_the_excursion_line_says_whether_the_region_cap_binds():
     assert free == ["image excursion inside the level set ≤ 3.93 px (< the region's half-width 18.0 px: "
                     "the cap does not bind)"]
     assert "unbounded" in " ".join(_excursion(RegionOfAttraction(math.inf, 17.7, math.inf, 18.0), 18.0))
+
+
+def test_every_failed_comparison_reads_as_found_against_needed():
+    from vservo.certificate_report import _value_text
+    from vservo.certificate_types import Condition
+
+    bad = Condition("integral_gain_bound", "algebraic", 1e-14, 8.303e-14, ">", False, "N²·s⁴/px²", "")
+    assert _value_text(bad) == "1e−14 N²·s⁴/px² ≤ 8.303e−14 N²·s⁴/px² (need > 8.303e−14 N²·s⁴/px²)"
+    roa = Condition("region_of_attraction", "lyapunov", 3.0, 5.0, ">=", False, "px", "")
+    assert _value_text(roa) == "initial error up to 3 px < 5 px (need ≥ 5 px)"
+    never = Condition("continuous_loop_stable", "exact", 1800.0, math.inf, ">", False, "px/m", "", gating=False)
+    assert _value_text(never).startswith("unstable for every h") and "∞" not in _value_text(never)
