@@ -146,9 +146,23 @@ def report(fit: PlanarFit) -> str:
     ])
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name one file (the same resolved path, or one file under two names)."""
+    try:
+        if a.resolve() == b.resolve():
+            return True
+        return a.exists() and b.exists() and a.samefile(b)
+    except OSError:
+        return False
+
+
 def main(args) -> int:
     """``vservo calibrate`` (the parsed arguments of :mod:`vservo.cli`); returns the exit code."""
     out = check_output_file(args.out, "--out")   # before the video is tracked
+    for what, path in (("the recording", args.recording), ("the joint log", args.joint_log)):
+        if _same_file(out, Path(path)):
+            raise ParameterError(f"--out {str(out)!r} is not allowed: it is {what} ({path}), which it would "
+                                 "overwrite; give another file name")
     fit, problems = calibrate(args.recording, args.joint_log, robot=args.robot, time_offset_s=args.time_offset_s,
                               tracker_sets=args.sets, fps=args.fps, threshold_px=args.threshold_px)
     print(f"planar camera from {args.recording} and {args.joint_log}:")

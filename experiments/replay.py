@@ -38,7 +38,7 @@ from vservo import interrupt, registry
 from vservo.experiment import Experiment
 from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
 from vservo.runlog import RunLog
-from vservo.session import prepare_out_dir, write_json
+from vservo.session import check_previous_run, clear_previous_run, prepare_out_dir, write_json
 
 
 @dataclass(frozen=True)
@@ -141,13 +141,18 @@ class ReplayExperiment(Experiment):
     def certificate(self, cfg):
         return None
 
-    def replay(self, cfg: ReplayConfig, out_dir: str | Path) -> dict:
-        """Track the source, run the controller open loop, write the results; returns the summary."""
+    def replay(self, cfg: ReplayConfig, out_dir: str | Path, *, force: bool = False) -> dict:
+        """Track the source, run the controller open loop, write the results; returns the summary.
+
+        An ``out_dir`` holding an earlier run, replay or sweep is refused before the tracking unless
+        ``force`` (:func:`vservo.session.check_previous_run`); with ``force`` its files are removed only
+        once the tracking has succeeded, just before the new ones are written."""
         if not cfg.source:
             raise ParameterError("source = '' is not allowed: give a video file or an image folder")
         out = Path(out_dir)
-        if out.exists() and not out.is_dir():  # before the (possibly long) tracking
+        if out.exists():  # before the (possibly long) tracking
             prepare_out_dir(out)
+            check_previous_run(out, force)
         tracker = Tracker(cfg.tracker)
         lens = cfg.lens.arrays()            # a bad calibration file is refused before the tracking
         src = open_source(cfg.source, fps=cfg.fps)
@@ -160,6 +165,7 @@ class ReplayExperiment(Experiment):
             undistort_table(table, *lens)
         interrupt.begin_writing()  # Ctrl-C from here on waits until the files are written (vservo.interrupt)
         out = prepare_out_dir(out)
+        clear_previous_run(out, force)
         write_features_csv(out / "features.csv", table)
         summary = {"experiment": "replay", "source": str(cfg.source), **table.summary,
                    "headline": ["frames", "valid", "invalid", "fps", "track_fps", "decode_fps"]}

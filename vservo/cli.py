@@ -98,6 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-frames", type=int, metavar="N",
                    help="stop after N frames (needed for a live device index such as 0)")
     _add_config_args(p)
+    p.add_argument("--force", action="store_true",
+                   help="replace an earlier run in --out (otherwise such a directory is refused)")
 
     p = sub.add_parser("calibrate", help="fit the planar camera (h, θ, handedness, offset) from a recording "
                        "and the robot's joint log; writes a TOML for --config",
@@ -136,6 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--uncertified", action="store_true", help="run points the certificate refuses")
     p.add_argument("--no-plots", action="store_true",
                    help="no figures in the point directories (faster: drawing them costs more than a short run)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an earlier run in --out (otherwise such a directory is refused)")
 
     p = sub.add_parser("bench", help="measure speed: real-time factors and per-update costs")
     p.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
@@ -224,7 +228,7 @@ def _cmd_replay(args) -> int:
     out, created = _results_dir(args.out, "replay")
     try:
         with interrupt.sigint_guard(), interrupt.guarded():
-            summary = exp.replay(cfg, out)
+            summary = exp.replay(cfg, out, force=args.force)
             late_stop = interrupt.requested()
     except BaseException:
         if created:
@@ -254,7 +258,7 @@ def _cmd_sweep(args) -> int:
     try:
         rows = sweep(args.name, args.grid, out, sets=args.sets, config_file=args.config,
                      workers=args.workers, scheduler=args.scheduler, uncertified=args.uncertified,
-                     plots=not args.no_plots)
+                     plots=not args.no_plots, force=args.force)
     except BaseException:
         if created:
             remove_if_empty(out)

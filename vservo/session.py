@@ -24,7 +24,7 @@ import json
 import os
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -53,8 +53,8 @@ from vservo.loop import RunResult, run_loop
 
 __all__ = [
     "Outcome", "default_out_dir", "remove_if_empty", "prepare_out_dir", "check_output_file", "RUN_FILES",
-    "clear_previous_run", "event_counts", "atomic_path", "write_text_atomic", "write_json", "write_events",
-    "execute"
+    "REPLAY_FILES", "EARLIER_RESULTS", "earlier_results", "check_previous_run", "clear_previous_run",
+    "event_counts", "atomic_path", "write_text_atomic", "write_json", "write_events", "execute"
 ]
 
 
@@ -129,23 +129,46 @@ def check_output_file(path: str | Path, what: str = "--json") -> Path:
 
 RUN_FILES = ("config.toml", "summary.json", "log.csv", "log.npz", "events.csv", "camera.mp4",
              "camera.frames.csv", "camera_raw.avi", "camera_raw.frames.csv")
+#: the files of ``vservo replay`` beside its summary.json (and its figure, torques.png)
+REPLAY_FILES = ("features.csv", "controller_log.csv")
+#: the files whose presence says a directory holds an earlier run, replay or sweep
+EARLIER_RESULTS = ("summary.json", "features.csv", "sweep.csv")
+
+
+def earlier_results(out: Path) -> list[str]:
+    """The files of :data:`EARLIER_RESULTS` that ``out`` holds (an earlier run, replay or sweep)."""
+    return [name for name in EARLIER_RESULTS if (out / name).is_file()]
+
+
+def check_previous_run(out: Path, force: bool, held: Sequence[str] = ()) -> bool:
+    """Refuse (ParameterError, exit 2) an ``out`` holding an earlier run, replay or sweep unless ``force``.
+
+    ``held``: more names in ``out`` that would be replaced (a sweep's point directories).  A directory
+    whose run was refused by the certificate (its summary.json and config.toml only) may be reused
+    without ``force``.  Returns whether there are earlier files to clear (:func:`clear_previous_run`)."""
+    found = earlier_results(out) + [str(h) for h in held]
+    if not found:
+        return False
+    refused = False
+    if found == ["summary.json"]:
+        try:
+            refused = json.loads((out / "summary.json").read_text()).get("status") == "refused"
+        except (OSError, ValueError):
+            refused = False
+    if not force and not refused:  # a refused run left only its certificate: nothing to lose
+        raise ParameterError(f"--out {str(out)!r} is not allowed: it holds an earlier run ({', '.join(found)}); "
+                             "give another directory, or --force to replace that run")
+    return True
 
 
 def clear_previous_run(out: Path, force: bool) -> None:
-    """Refuse to mix a new run into ``out`` holding an earlier one, unless ``force`` (then its files go).
+    """Refuse to mix new results into ``out`` holding earlier ones, unless ``force`` (then their files go).
 
-    A directory whose run was refused by the certificate may be reused without ``force``."""
-    summary = out / "summary.json"
-    if not summary.exists():
+    The rule of :func:`check_previous_run`; the files removed are those of a run (:data:`RUN_FILES`), a
+    replay (:data:`REPLAY_FILES`), a sweep's ``sweep.csv`` and the figures (``*.png``)."""
+    if not check_previous_run(out, force):
         return
-    try:
-        refused = json.loads(summary.read_text()).get("status") == "refused"
-    except (OSError, ValueError):
-        refused = False
-    if not force and not refused:  # a refused run left only its certificate: nothing to lose
-        raise ParameterError(f"--out {str(out)!r} is not allowed: it holds an earlier run (summary.json); "
-                             "give another directory, or --force to replace that run")
-    for name in RUN_FILES:
+    for name in (*RUN_FILES, *REPLAY_FILES, "sweep.csv"):
         (out / name).unlink(missing_ok=True)
     for png in out.glob("*.png"):
         png.unlink()

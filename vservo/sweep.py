@@ -24,6 +24,7 @@ import csv
 import itertools
 import os
 import re
+import shutil
 import signal
 import sys
 import time
@@ -39,7 +40,7 @@ from vsbase.params import parse_assignment
 from vservo import experiment as registry
 from vservo import interrupt
 from vservo.console import round_sig
-from vservo.session import atomic_path, prepare_out_dir
+from vservo.session import atomic_path, check_previous_run, clear_previous_run, prepare_out_dir
 
 __all__ = ["SweepPoint", "parse_grid", "expand", "STATES", "STOP_GRACE_S", "run_point", "sweep", "write_sweep_csv"]
 
@@ -163,9 +164,13 @@ def _progress(done: int, total: int, t0: float) -> None:
 
 def sweep(name: str, grid_items: Sequence[str], out_root: str | Path, *, sets: Sequence[str] = (),
           config_file: str | None = None, workers: int | None = None, scheduler: str | None = None,
-          uncertified: bool = False, plots: bool = True) -> list[dict[str, Any]]:
+          uncertified: bool = False, plots: bool = True, force: bool = False) -> list[dict[str, Any]]:
     """Run the grid and write ``sweep.csv``; returns its rows sorted by point (``plots = False``:
     no figures in the point directories).
+
+    An ``out_root`` holding an earlier sweep (``sweep.csv``, point directories), run or replay is
+    refused (ParameterError) unless ``force``; with ``force`` the earlier sweep's ``sweep.csv`` and
+    point directories are removed before the first point runs.
 
     Every point's configuration is validated before any run starts, so a
     typo in ``--grid`` is refused (ParameterError) without running anything.
@@ -183,6 +188,7 @@ def sweep(name: str, grid_items: Sequence[str], out_root: str | Path, *, sets: S
     for p in points:  # validate up front: invalid values are input errors, not failed points
         exp.resolve_config(config_file, list(sets) + [f"{k}={v}" for k, v in p.grid])
     prepare_out_dir(out)
+    _clear_previous_sweep(out, points, force)  # before any point runs
     token = uuid.uuid4().hex
     args = [(name, p, tuple(sets), config_file, uncertified, plots, token) for p in points]
     table = _Table(out / "sweep.csv", points, [k for k, _ in grid])
@@ -199,6 +205,33 @@ def sweep(name: str, grid_items: Sequence[str], out_root: str | Path, *, sets: S
     finally:
         table.finish()
     return table.rows()
+
+
+_POINT_DIR = re.compile(r"\d{4}-[A-Za-z0-9_.=+-]*")
+
+
+def _previous_points(out: Path, points: list[SweepPoint]) -> list[Path]:
+    """The point directories under ``out`` an earlier sweep left: those its ``sweep.csv`` names, and
+    those of this sweep's points that exist already."""
+    dirs = {Path(p.out_dir) for p in points if Path(p.out_dir).is_dir() and any(Path(p.out_dir).iterdir())}
+    with contextlib.suppress(OSError, csv.Error, UnicodeDecodeError):
+        with (out / "sweep.csv").open(newline="") as fh:
+            for row in csv.DictReader(fh):
+                name = (row.get("dir") or "").strip()
+                if _POINT_DIR.fullmatch(name) and (out / name).is_dir():
+                    dirs.add(out / name)
+    return sorted(dirs)
+
+
+def _clear_previous_sweep(out: Path, points: list[SweepPoint], force: bool) -> None:
+    """Refuse an ``out`` holding earlier results unless ``force``; with it, remove them."""
+    dirs = _previous_points(out, points)
+    held = [f"{d.name}/" for d in dirs] if len(dirs) <= 2 else [f"{len(dirs)} point directories"]
+    if not check_previous_run(out, force, held if dirs else ()):
+        return
+    clear_previous_run(out, True)
+    for d in dirs:
+        shutil.rmtree(d)
 
 
 class _Table:

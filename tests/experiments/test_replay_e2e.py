@@ -180,3 +180,40 @@ def test_replay_writes_undistorted_coordinates_with_lens_intrinsics(tmp_path):
     with (out2 / "features.csv").open() as fh:
         rows2 = list(csv.DictReader(fh))
     assert [r["u_undist_px"] for r in rows2] == [r["u_undist_px"] for r in rows]
+
+
+# ----------------------------------------------------------------------------- review: nothing is lost
+def _clip(tmp_path, n=12):
+    from tests.camera import footage as fg
+
+    rng = np.random.default_rng(3)
+    frames = [fg.frame(fg.flat(), [(u, v, fg.R_PX)], rng=rng) for u, v in fg.path(n)]
+    return fg.write_video(tmp_path / "clip.avi", frames, "MJPG")
+
+
+def test_replay_into_an_earlier_run_or_replay_is_refused_unless_force(tmp_path, capsys):
+    video = _clip(tmp_path)
+    run_dir = tmp_path / "recorded"                      # what an earlier `vservo run` left
+    run_dir.mkdir()
+    (run_dir / "summary.json").write_text('{"experiment": "square", "status": "ok"}\n')
+    (run_dir / "log.csv").write_text("t_s\n0\n")
+    assert cli.main(["replay", str(video), "--out", str(run_dir)]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "earlier run" in err and "--force" in err and "Traceback" not in err
+    assert json.loads((run_dir / "summary.json").read_text())["experiment"] == "square"   # untouched
+    assert not (run_dir / "features.csv").exists()
+    # an earlier replay with the controller: its controller_log.csv / torques.png are not left beside new files
+    out = tmp_path / "r"
+    assert cli.main(["replay", str(video), "--out", str(out), "--set", "controller.robot=three_rrr"]) == 0
+    assert (out / "controller_log.csv").exists() and (out / "torques.png").exists()
+    before = (out / "features.csv").read_text()
+    assert cli.main(["replay", str(video), "--out", str(out)]) == 2
+    assert (out / "features.csv").read_text() == before and (out / "controller_log.csv").exists()
+    # a --force that fails in the tracking keeps the earlier results
+    assert cli.main(["replay", str(tmp_path / "missing.avi"), "--out", str(out), "--force"]) == 2
+    assert (out / "controller_log.csv").exists()
+    assert cli.main(["replay", str(video), "--out", str(out), "--force"]) == 0
+    assert not (out / "controller_log.csv").exists() and not (out / "torques.png").exists()
+    assert json.loads((out / "summary.json").read_text())["files"] == ["features.csv"]
+    assert cli.main(["replay", str(video), "--out", str(run_dir), "--force"]) == 0
+    assert not (run_dir / "log.csv").exists() and (run_dir / "features.csv").exists()

@@ -278,3 +278,27 @@ def test_sweep_csv_leads_with_the_grid_exit_state_and_key_metrics_rounded(tmp_pa
     row = dict(zip(cols, head[1].split(",")))
     assert row["camera_planar.theta_deg"] == "30.0"                           # not 29.999999999999993
     assert row["rise_time_s"] == ""                                           # no segment in 0.3 s: empty
+
+
+def test_sweep_into_an_earlier_sweep_or_run_is_refused_unless_force(tmp_path, capsys):
+    out = tmp_path / "sw"
+    grid = ["sweep", "stub-point-mass", "--workers", "1", "--no-plots", "--out", str(out)]
+    assert cli.main([*grid, "--grid", "controller.kp=2e-3,3e-3"]) == 0
+    old_csv = (out / "sweep.csv").read_text()
+    old_dirs = sorted(p.name for p in out.iterdir() if p.is_dir())
+    capsys.readouterr()
+    assert cli.main([*grid, "--grid", "controller.kp=2e-3,3e-3"]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "sweep.csv" in err and "--force" in err
+    assert (out / "sweep.csv").read_text() == old_csv
+    assert cli.main([*grid, "--grid", "duration_s=0.05"]) == 2            # other points: refused too
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == old_dirs
+    assert cli.main([*grid, "--grid", "duration_s=0.05", "--force"]) == 0  # the earlier sweep is replaced
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["0000-duration_s=0.05"]
+    with (out / "sweep.csv").open() as fh:
+        assert len(list(csv.DictReader(fh))) == 1
+    run = tmp_path / "r"
+    assert cli.main(["run", "stub-point-mass", "--out", str(run)]) == 0
+    assert cli.main(["sweep", "stub-point-mass", "--grid", "duration_s=0.05", "--workers", "1",
+                     "--out", str(run)]) == 2
+    assert not (run / "sweep.csv").exists()
