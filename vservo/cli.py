@@ -5,7 +5,10 @@ the value and what is allowed; also a file that cannot be read or written);
 3 refused by the stability certificate (a sweep: points refused, none
 failed); 4 run-time fault (diverged, tracking lost past the policy's limit,
 the safety region left, a singularity reached; a sweep: a point failed); 130
-interrupted.  Output paths (``--out``, ``--json``) and every input are checked
+interrupted.  When the reader of the standard output leaves (``vservo ... |
+head``), the rest of the output is dropped and the command ends as it would
+have, with its own exit code; a broken pipe met anywhere else ends it with
+141 (128 + SIGPIPE, the Unix convention).  Output paths (``--out``, ``--json``) and every input are checked
 before any simulation starts.  The fault policies are listed in
 :mod:`experiments.config`.
 """
@@ -13,7 +16,9 @@ before any simulation starts.  The fault policies are listed in
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -290,26 +295,71 @@ def _cmd_bench(args) -> int:
     return EXIT_OK
 
 
+#: the exit code of a command stopped by a broken pipe (128 + SIGPIPE, as if the signal had ended it)
+EXIT_BROKEN_PIPE = 128 + getattr(signal, "SIGPIPE", 13)
+
+
+def _silence_stdout(stream) -> None:
+    """Send what is still to be written to ``stream``'s file descriptor to /dev/null (its reader has left)."""
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, stream.fileno())
+        os.close(devnull)
+
+
+class _StdoutGuard:
+    """``sys.stdout`` while a command runs: once the reader has left (a broken pipe), the rest of the
+    output is dropped and the command goes on to its own exit code (its files complete)."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.broken = False
+
+    def _broke(self) -> None:
+        self.broken = True
+        _silence_stdout(self._stream)
+
+    def write(self, text: str) -> int:
+        if not self.broken:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._broke()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.broken:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._broke()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 COMMANDS = {"list": _cmd_list, "run": _cmd_run, "check": _cmd_check, "replay": _cmd_replay,
             "calibrate": _cmd_calibrate, "sweep": _cmd_sweep, "bench": _cmd_bench}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return EXIT_INVALID
+    stdout = sys.stdout
+    sys.stdout = guard = _StdoutGuard(stdout)
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)  # --help, a usage error: SystemExit, their output guarded too
+        if args.command is None:
+            parser.print_help()
+            return EXIT_INVALID
         return COMMANDS[args.command](args)
     except VServoError as exc:
         what = ("refused: " if isinstance(exc, ConfigurationRefused) else "error: " if isinstance(exc, ParameterError)
                 else f"run-time fault: {type(exc).__name__}: ")
         print(f"vservo: {what}{exc}", file=sys.stderr)
         return exit_code_for(exc)
-    except BrokenPipeError:  # `vservo ... | head`: the reader left, nothing more to say
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return EXIT_OK
+    except BrokenPipeError:  # a pipe broken outside the guarded standard output: the Unix convention
+        _silence_stdout(stdout)
+        return EXIT_BROKEN_PIPE
     except OSError as exc:  # a file we were told to read or write: name it, no traceback
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"vservo: error: {where}{exc.strerror or exc}", file=sys.stderr)
@@ -317,6 +367,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("vservo: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        guard.flush()  # a reader that left is found here, not at the interpreter's exit
+        sys.stdout = stdout
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -302,3 +302,53 @@ def test_sweep_into_an_earlier_sweep_or_run_is_refused_unless_force(tmp_path, ca
     assert cli.main(["sweep", "stub-point-mass", "--grid", "duration_s=0.05", "--workers", "1",
                      "--out", str(run)]) == 2
     assert not (run / "sweep.csv").exists()
+
+
+def _with_closed_stdout(args, cwd):
+    """``python -m vservo.cli ARGS`` whose standard output is a pipe nobody reads (``vservo ... | true``)."""
+    import os
+    import subprocess
+    import sys
+
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        p = subprocess.run([sys.executable, "-m", "vservo.cli", *args], stdout=w, stderr=subprocess.PIPE,
+                           cwd=cwd, timeout=300)
+    finally:
+        os.close(w)
+    return p.returncode, p.stderr.decode()
+
+
+def test_a_closed_stdout_keeps_the_commands_exit_code(tmp_path):
+    rc, err = _with_closed_stdout(["check", "square", "--set", "camera.fps=50"], tmp_path)
+    assert rc == 3 and "Traceback" not in err and "Exception ignored" not in err      # refused by the certificate
+
+
+class _LeftReader:
+    """A standard output whose reader has left: every write and flush raises BrokenPipeError."""
+
+    def write(self, text):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    flush = write
+
+    def fileno(self):
+        import io
+        raise io.UnsupportedOperation("fileno")
+
+
+def test_a_reader_that_left_midway_keeps_the_runs_exit_code_and_files(tmp_path, monkeypatch):
+    monkeypatch.setattr("sys.stdout", _LeftReader())
+    assert cli.main(["run", "square", "--set", "camera.fps=50", "--out", str(tmp_path / "x")]) == 3  # refused
+    assert json.loads((tmp_path / "x" / "summary.json").read_text())["status"] == "refused"
+    assert cli.main(["run", "stub-point-mass", "--out", str(tmp_path / "ok")]) == 0   # it ran to its end
+    assert json.loads((tmp_path / "ok" / "summary.json").read_text())["status"] == "ok"
+
+
+def test_a_broken_pipe_outside_stdout_follows_the_unix_convention(monkeypatch, capsys):
+    def broken(args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setitem(cli.COMMANDS, "list", broken)
+    assert cli.main(["list"]) == 141 == cli.EXIT_BROKEN_PIPE                          # 128 + SIGPIPE
