@@ -229,6 +229,9 @@ def read_features_csv(path: str | Path) -> FeatureTable:
             rows = list(csv.DictReader(fh))
     except OSError as exc:
         raise ParameterError(f"{p}: cannot be read ({exc})") from None
+    except (UnicodeDecodeError, csv.Error):  # a binary file, a NUL byte
+        raise ParameterError(f"{p}: is not a CSV text file (expected the columns "
+                             f"{','.join(FEATURE_COLUMNS)})") from None
     if rows and not set(FEATURE_COLUMNS) <= set(rows[0]):
         raise ParameterError(f"{p}: expected the columns {','.join(FEATURE_COLUMNS)}")
     def col(name, tp=float):

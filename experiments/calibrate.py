@@ -23,8 +23,9 @@ import numpy as np
 
 from camera import Tracker, TrackerParams, open_source, read_features_csv, track_source
 from camera.calibrate import PlanarFit, fit_planar_camera, fit_problems
+from camera.replay import dominant_reason_warning
 from vsbase.errors import ParameterError
-from vsbase.params import from_mapping, parse_assignment
+from vsbase.params import check_finite, check_positive, from_mapping, parse_assignment
 from vservo.session import check_output_file, write_text_atomic
 
 __all__ = ["joint_log_positions", "calibrate", "calibration_toml"]
@@ -36,14 +37,34 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
             rows = list(csv.reader(fh))
     except OSError as exc:
         raise ParameterError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    except (UnicodeDecodeError, csv.Error):  # a binary file, a NUL byte
+        raise ParameterError(f"{path}: is not a CSV text file (a header line of column names, then rows "
+                             "of numbers)") from None
     if len(rows) < 2:
         raise ParameterError(f"{path}: expected a header and at least one row")
     head = [h.strip() for h in rows[0]]
+    body = [(k, r) for k, r in enumerate(rows[1:], start=2) if r]
+    for line, r in body:
+        if len(r) < len(head):
+            raise ParameterError(f"{path}: line {line} has {len(r)} values, the header {len(head)} columns")
     try:
-        data = np.array([[float(v) for v in r[:len(head)]] for r in rows[1:] if r], dtype=float)
+        data = np.array([[float(v) for v in r[:len(head)]] for _, r in body], dtype=float)
     except ValueError as exc:
         raise ParameterError(f"{path}: a value is not a number ({exc})") from None
     return {h: data[:, j] for j, h in enumerate(head)}
+
+
+def _check_increasing(path: Path, t: np.ndarray) -> None:
+    """The joint log's ``t_s`` must be finite and increase from row to row (it is interpolated)."""
+    bad = np.flatnonzero(~np.isfinite(t))
+    if bad.size:
+        raise ParameterError(f"{path}: t_s = {t[bad[0]]} (data row {bad[0] + 1}) is not allowed: expected "
+                             "finite timestamps [s]")
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if back.size:
+        k = back[0] + 1
+        raise ParameterError(f"{path}: t_s does not increase: {t[k]:g} s (data row {k + 1}) after {t[k - 1]:g} s; "
+                             "the joint log's rows must be in time order, one per time")
 
 
 def joint_log_positions(path: str | Path, robot: str | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -53,6 +74,7 @@ def joint_log_positions(path: str | Path, robot: str | None = None) -> tuple[np.
     if "t_s" not in cols:
         raise ParameterError(f"{p}: the joint log needs a t_s column (timestamps [s])")
     t = cols["t_s"]
+    _check_increasing(p, t)
     if robot is None:
         if not {"x_m", "y_m"} <= set(cols):
             raise ParameterError(f"{p}: no x_m, y_m columns; give --robot three_rrr|five_bar to take the position "
@@ -89,14 +111,18 @@ def calibrate(recording: str | Path, joint_log: str | Path, *, robot: str | None
               time_offset_s: float = 0.0, tracker_sets: list[str] | None = None, fps: float | None = None,
               frame_size: tuple[int, int] | None = None, threshold_px: float = 1.0) -> tuple[PlanarFit, list[str]]:
     """The fit and its problems (empty: usable); ``C_i`` is the image centre."""
+    check_finite("--time-offset-s", time_offset_s)
+    check_positive("--threshold-px", threshold_px)
+    t_log, X_log = joint_log_positions(joint_log, robot)   # a bad joint log is refused before the tracking
     feats = _features(recording, list(tracker_sets or []), fps)
     if isinstance(feats, tuple):
         table, size = feats
     else:
         table, size = feats, frame_size
+    table.valid = table.valid & np.isfinite(table.u_px) & np.isfinite(table.v_px)  # a hand-edited features.csv
+    _check_tracked(recording, table)
     if size is None:
-        size = (int(np.nanmax(table.u_px)) + 1, int(np.nanmax(table.v_px)) + 1)
-    t_log, X_log = joint_log_positions(joint_log, robot)
+        size = (int(np.nanmax(table.u_px[table.valid])) + 1, int(np.nanmax(table.v_px[table.valid])) + 1)
     ok = np.all(np.isfinite(X_log), axis=1)
     t_log, X_log = t_log[ok], X_log[ok]
     if len(t_log) < 2:
@@ -112,6 +138,19 @@ def calibrate(recording: str | Path, joint_log: str | Path, *, robot: str | None
     center = ((size[0] - 1) / 2.0, (size[1] - 1) / 2.0)
     fit = fit_planar_camera(X, uv, c_px=center, threshold_px=threshold_px)
     return fit, fit_problems(fit)
+
+
+def _check_tracked(recording: str | Path, table) -> None:
+    """Refuse a recording with no frame, or none tracked (naming the dominant reason and what to try)."""
+    if len(table) == 0:
+        raise ParameterError(f"calibration refused: {recording} has no frames")
+    if not table.valid.any():
+        counts: dict[str, int] = {}
+        for r in table.reason:
+            key = (r or "invalid (no reason recorded)").split(" (")[0]
+            counts[key] = counts.get(key, 0) + 1
+        why = dominant_reason_warning(counts, len(table)) or f"none of its {len(table)} frames is valid"
+        raise ParameterError(f"calibration refused: no frame of {recording} was tracked: {why}")
 
 
 def calibration_toml(fit: PlanarFit, source: str) -> str:

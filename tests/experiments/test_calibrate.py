@@ -37,3 +37,53 @@ def test_calibrate_refuses_an_out_that_is_one_of_its_inputs(pair, tmp_path, caps
     link.hardlink_to(log)
     assert cli.main(["calibrate", str(feats), str(log), "--out", str(link)]) == 2
     assert (log.read_text(), feats.read_text()) == text
+
+
+def _refused(args, capsys) -> str:
+    capsys.readouterr()
+    assert cli.main(["calibrate", *args]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return err
+
+
+def test_calibrate_with_no_frame_tracked_says_so_and_why(pair, tmp_path, capsys):
+    from tests.camera import footage as fg
+
+    feats, log = pair
+    out = ["--out", str(tmp_path / "cam.toml")]
+    none = tmp_path / "none.csv"
+    none.write_text("frame,t_s,u_px,v_px,valid,reason\n" + "".join(
+        f"{k},{k / 50:.3f},nan,nan,0,no blob (darkest 12)\n" for k in range(20)))
+    err = _refused([str(none), str(log), *out], capsys)
+    assert "no frame of" in err and "was tracked" in err and '"no blob"' in err and "--time-offset-s" not in err
+    header = tmp_path / "header.csv"
+    header.write_text("frame,t_s,u_px,v_px,valid\n")
+    assert "has no frames" in _refused([str(header), str(log), *out], capsys)
+    rng = np.random.default_rng(1)                                  # a dark marker on a bright table
+    dark = [fg.frame(fg.flat(220.0), [(u, v, fg.R_PX)], marker=30.0, rng=rng) for u, v in fg.path(15)]
+    video = fg.write_video(tmp_path / "dark.avi", dark, "MJPG")
+    err = _refused([str(video), str(log), *out], capsys)
+    assert "was tracked" in err and "tracker.polarity=dark" in err and "time span" not in err
+    assert not (tmp_path / "cam.toml").exists()
+
+
+def test_calibrate_refuses_unreadable_files_and_bad_options_naming_them(pair, tmp_path, capsys):
+    feats, log = pair
+    out = ["--out", str(tmp_path / "cam.toml")]
+    binary = tmp_path / "bin.csv"
+    binary.write_bytes(bytes(range(256)) * 8)
+    assert "is not a CSV text file" in _refused([str(feats), str(binary), *out], capsys)
+    assert "is not a CSV text file" in _refused([str(binary), str(log), *out], capsys)
+    for option, value in (("--threshold-px", "-1"), ("--threshold-px", "nan"), ("--time-offset-s", "nan")):
+        err = _refused([str(feats), str(log), option, value, *out], capsys)
+        assert f"{option} = {float(value)}" in err and "not allowed" in err
+    rows = log.read_text().splitlines()
+    backwards = tmp_path / "backwards.csv"
+    backwards.write_text("\n".join([rows[0], *reversed(rows[1:])]) + "\n")
+    err = _refused([str(feats), str(backwards), *out], capsys)
+    assert "t_s does not increase" in err and "time span" not in err
+    short = tmp_path / "short.csv"
+    short.write_text("\n".join([*rows[:5], "0.2,0.001", *rows[6:]]) + "\n")
+    assert "line 6 has 2 values" in _refused([str(feats), str(short), *out], capsys)
+    assert not (tmp_path / "cam.toml").exists()
