@@ -113,3 +113,38 @@ def test_command_runs_as_its_line_says(cmd, scratch, monkeypatch, capsys):
 def test_the_commands_were_found():
     subs = {shlex.split(c, comments=True)[1] for c in COMMANDS}
     assert {"run", "check", "sweep", "replay", "list"} <= subs, subs
+
+
+def _set_help_examples() -> dict[str, list[str]]:
+    """Each subcommand's ``--set`` help examples, as ``vservo SUB --help`` prints them."""
+    from vservo.cli import build_parser
+
+    subs = next(a for a in build_parser()._actions if a.dest == "command").choices
+    out = {}
+    for name, sub in subs.items():
+        for action in sub._actions:
+            if action.dest == "sets":
+                inside = re.search(r"\(([^)]*)\)", action.help).group(1)
+                out[name] = [item.strip() for item in inside.split(",")]
+    return out
+
+
+def test_the_set_examples_of_the_help_are_keys_of_their_command():
+    from camera import TrackerParams
+    from vsbase.params import from_mapping, parse_assignment
+    from vservo import experiment as registry
+
+    examples = _set_help_examples()
+    assert set(examples) == {"run", "check", "replay", "calibrate", "sweep"}
+    for item in examples["run"] + examples["check"]:                  # `vservo run square --set ...`
+        registry.get("square").resolve_config(None, [item])
+    for item in examples["replay"]:
+        registry.get("replay").resolve_config(None, [item, "source=clip.avi"])
+    for item in examples["calibrate"]:                                 # as experiments/calibrate.py reads them
+        key, value = parse_assignment(item)
+        assert key.startswith("tracker.")
+        from_mapping(TrackerParams, {key.removeprefix("tracker."): value})
+    for exp in registry.available().values():                          # a sweep of any closed-loop experiment
+        if not hasattr(exp, "replay"):
+            for item in examples["sweep"]:
+                exp.resolve_config(None, [item])

@@ -56,12 +56,21 @@ exit codes: 0 ok, 2 invalid input, 3 refused by the stability certificate, 4 run
 """
 
 
-def _add_config_args(p: argparse.ArgumentParser) -> None:
+#: the ``--set`` examples each subcommand's help shows: keys that command has (tests/test_readme_commands.py)
+SET_EXAMPLES = {
+    "run": "controller.k3=0, camera.fps=100",                          # of the square (the default experiment)
+    "check": "controller.k3=0, camera.fps=100",
+    "replay": "tracker.threshold_mode=otsu, controller.robot=three_rrr",
+    "calibrate": "tracker.threshold_mode=otsu",
+    "sweep": "duration_s=3, seed=2",                                   # keys every experiment has
+}
+
+
+def _add_config_args(p: argparse.ArgumentParser, command: str) -> None:
     p.add_argument("--config", metavar="FILE.toml", help="TOML file of configuration values "
                    "(tables as in the run's config.toml)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one configuration key, dotted (controller.k3=0, camera.fps=100); "
-                        "repeatable")
+                   help=f"override one configuration key, dotted ({SET_EXAMPLES[command]}); repeatable")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -79,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "events.csv and figures into --out.")
     p.add_argument("name", help="experiment name (see `vservo list`)")
     p.add_argument("--out", metavar="DIR", help="results directory (default runs/<name>-<timestamp>/)")
-    _add_config_args(p)
+    _add_config_args(p, "run")
     p.add_argument("--video", action="store_true", help="also write camera.mp4 of what the controller saw")
     p.add_argument("--uncertified", action="store_true",
                    help="run even if the stability certificate refuses the configuration "
@@ -91,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("check", help="print the stability certificate only (no simulation)")
     p.add_argument("name", help="experiment name")
-    _add_config_args(p)
+    _add_config_args(p, "check")
 
     p = sub.add_parser("replay", help="recorded frames through the tracker (and the controller, open loop)",
                        description="Track a video file or an image folder; writes features.csv "
@@ -102,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, help="frame rate [1/s] when the source has none")
     p.add_argument("--max-frames", type=int, metavar="N",
                    help="stop after N frames (needed for a live device index such as 0)")
-    _add_config_args(p)
+    _add_config_args(p, "replay")
     p.add_argument("--force", action="store_true",
                    help="replace an earlier run in --out (otherwise such a directory is refused)")
 
@@ -124,7 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="RANSAC inlier distance [px] (default 1)")
     p.add_argument("--fps", type=float, help="frame rate [1/s] when the video has none")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="tracker.KEY=VALUE",
-                   help="tracker setting for a video (repeatable)")
+                   help=f"tracker setting for a video ({SET_EXAMPLES['calibrate']}); repeatable")
 
     p = sub.add_parser("sweep", help="run a grid of configurations in parallel, one directory per point",
                        description="Run the Cartesian product of --grid values; writes one run directory "
@@ -135,7 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", help="experiment name")
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="values of one configuration key; repeat for more axes")
-    _add_config_args(p)
+    _add_config_args(p, "sweep")
     p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: all cores)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask distributed cluster at ADDRESS instead (needs dask[distributed])")
