@@ -26,7 +26,7 @@ from camera.sources import FrameSource
 from camera.tracker import Tracker
 from vsbase.errors import ParameterError
 
-__all__ = ["FeatureTable", "track_source", "write_features_csv", "read_features_csv",
+__all__ = ["FeatureTable", "track_source", "check_init_px", "write_features_csv", "read_features_csv",
            "FEATURE_COLUMNS", "invalid_hint", "dominant_reason_warning", "undistort_table"]
 
 FEATURE_COLUMNS = ("frame", "t_s", "u_px", "v_px", "valid")
@@ -117,15 +117,30 @@ class FeatureTable:
         return np.hypot(self.u_px - self.u_true_px, self.v_px - self.v_true_px)
 
 
+def check_init_px(tracker: Tracker, frame_size: tuple[int, int]) -> None:
+    """Refuse (ParameterError) a ``tracker.init_px`` outside the source's frame (its size known once opened)."""
+    init = tracker.params.init_px
+    w, h = frame_size
+    if init is None or w <= 0 or h <= 0:
+        return
+    u, v = init
+    if not (0.0 <= u <= w - 1 and 0.0 <= v <= h - 1):
+        raise ParameterError(f"tracker.init_px = [{u:g}, {v:g}] is not allowed: it lies outside the {w}×{h} px "
+                             f"frame of the source (expected u in [0, {w - 1}], v in [0, {h - 1}] px)",
+                             key="tracker.init_px")
+
+
 def track_source(source: FrameSource, tracker: Tracker | None = None, *,
                  max_frames: int | None = None) -> FeatureTable:
     """Run every frame of ``source`` through ``tracker`` (default ``Tracker()``).
 
     Decoding and tracking are timed separately (``time.perf_counter``).  A
-    source error (truncated file, a frame of another size) propagates as
+    ``tracker.init_px`` outside the frame is refused (ParameterError) before
+    the first frame is tracked.  A source error (truncated file, a frame of another size) propagates as
     FrameSourceError.
     """
     tracker = tracker or Tracker()
+    check_init_px(tracker, tuple(getattr(source, "frame_size", (0, 0))))
     tracker.reset()
     frames, ts, us, vs, oks, reasons = [], [], [], [], [], []
     t_decode = t_track = 0.0

@@ -26,6 +26,7 @@ over substep sizes.
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 import time
@@ -145,9 +146,26 @@ def three_rrr(max_substep_s: float, duration_s: float = 2.0) -> Accuracy:
     return Accuracy(err, gap, *_cost(plant, wall))
 
 
+def _substep_ms(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0.0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: expected a substep size > 0 [ms]")
+    return v
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print the accuracy/cost table for the substep sizes given in ms (default 0.1 0.2 0.25 0.5 1)."""
-    sizes = [float(a) * 1e-3 for a in (argv if argv else ["0.1", "0.2", "0.25", "0.5", "1.0"])]
+    parser = argparse.ArgumentParser(
+        prog="python -m robots.plant_accuracy",
+        description="The pymunk plants' accuracy against the analytic models (scipy DOP853) and their cost, "
+                    "per substep size: free swing and closed loop of the five-bar, the 3-RRR under a force.")
+    parser.add_argument("sizes_ms", nargs="*", type=_substep_ms, metavar="MS",
+                        default=[0.1, 0.2, 0.25, 0.5, 1.0],
+                        help="largest substep sizes [ms] (default 0.1 0.2 0.25 0.5 1)")
+    sizes = [v * 1e-3 for v in parser.parse_args(argv).sizes_ms]
     for h in sizes:   # compile and warm the caches first
         robots.five_bar().plant(max_substep_s=h).step([0.0, 0.0], 10)
     print("| max substep [ms] | free swing [rad] | closed loop [rad] | 3-RRR [mm] | largest gap [mm] "

@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vsbase.errors import ConfigurationRefused, ParameterError, VServoError, exit_code_for
+from vsbase.params import check_range
 from vservo import console, interrupt
 from vservo import experiment as registry
 from vservo.session import (
@@ -236,6 +237,10 @@ def _cmd_check(args) -> int:
 
 def _cmd_replay(args) -> int:
     exp = registry.get("replay")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise ParameterError(f"--max-frames = {args.max_frames} is not allowed: expected an integer >= 1")
+    if args.fps is not None:
+        check_range("--fps", args.fps, 0.0, 1e5, lo_open=True)
     sets = list(args.sets) + [f"source={args.source}"] + ([f"fps={args.fps!r}"] if args.fps is not None else [])
     sets += [f"max_frames={args.max_frames}"] if args.max_frames is not None else []
     cfg = exp.resolve_config(args.config, sets)

@@ -217,3 +217,17 @@ def test_replay_into_an_earlier_run_or_replay_is_refused_unless_force(tmp_path, 
     assert json.loads((out / "summary.json").read_text())["files"] == ["features.csv"]
     assert cli.main(["replay", str(video), "--out", str(run_dir), "--force"]) == 0
     assert not (run_dir / "log.csv").exists() and (run_dir / "features.csv").exists()
+
+
+def test_replay_refuses_bad_options_naming_them(tmp_path, capsys):
+    video = _clip(tmp_path)
+    for args, said in ((["--max-frames", "0"], "--max-frames = 0 is not allowed"),
+                       (["--fps", "nan"], "--fps = nan is not allowed"),
+                       (["--set", "tracker.init_px=[500,500]"], "tracker.init_px = [500, 500] is not allowed")):
+        capsys.readouterr()
+        assert cli.main(["replay", str(video), "--out", str(tmp_path / "r"), *args]) == 2
+        err = capsys.readouterr().err
+        assert said in err and "Traceback" not in err
+    assert "128×128 px frame" in err                                  # the frame size the start must lie in
+    assert not (tmp_path / "r").exists()
+    assert cli.main(["replay", str(video), "--out", str(tmp_path / "ok"), "--set", "tracker.init_px=[100,34]"]) == 0

@@ -122,3 +122,13 @@ def test_energy_of_the_synchronised_state_is_conserved():
         plant.step([0.0, 0.0], 200)
         worst = max(worst, abs(fb.energy(plant.q, plant.qd) - E0))
     assert worst < 1e-5 and math.isfinite(worst)   # measured ≈ 1e-6 J of a ≈ 0.08 J swing
+
+
+def test_the_command_line_has_help_and_refuses_a_bad_size(capsys):
+    with pytest.raises(SystemExit) as ex:
+        pa.main(["--help"])
+    assert ex.value.code == 0 and "substep sizes [ms]" in capsys.readouterr().out
+    for bad in ("-1", "nan", "fast"):
+        with pytest.raises(SystemExit) as ex:
+            pa.main([bad])
+        assert ex.value.code == 2 and f"{bad!r} is not allowed" in capsys.readouterr().err
