@@ -9,6 +9,9 @@ context managers.  Anything unusable raises
 :class:`vsbase.errors.FrameSourceError` (a ParameterError: CLI exit 2) whose
 message starts with the path and says what is wrong.
 
+FFmpeg's own messages on a damaged frame are off (``OPENCV_FFMPEG_LOGLEVEL``,
+set on import unless given); a damaged file still gets its FrameSourceError.
+
 Note: FFmpeg reports 25 fps for a container without a frame rate; that cannot
 be told apart from a true 25 fps.  Only a missing, non-positive or absurd
 (> 100 kHz) rate counts as "no usable frame rate".
@@ -37,6 +40,13 @@ __all__ = ["FrameSource", "VideoFileSource", "ImageFolderSource", "DeviceSource"
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp")
 _MAX_FPS = 1e5
 _EXACT_COUNT = (".avi", ".mp4", ".mov", ".m4v")     # containers whose frame count is exact
+
+# FFmpeg's own messages while decoding (``[mjpeg @ 0x…] huffman table decode error`` on a damaged frame,
+# written to file descriptor 2 by FFmpeg itself) are off: OpenCV reads OPENCV_FFMPEG_LOGLEVEL when it first
+# starts FFmpeg, and -8 (AV_LOG_QUIET) costs nothing per frame, unlike silencing fd 2 around every read.
+# Set OPENCV_FFMPEG_LOGLEVEL (16: errors) or OPENCV_FFMPEG_DEBUG yourself to see them.
+if "OPENCV_FFMPEG_LOGLEVEL" not in os.environ and "OPENCV_FFMPEG_DEBUG" not in os.environ:
+    os.environ["OPENCV_FFMPEG_LOGLEVEL"] = "-8"
 
 
 def natural_key(name: str) -> list:
