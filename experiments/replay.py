@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from camera import Tracker, TrackerParams, open_source, track_source, write_features_csv
+from camera.record import sidecar_path
 from camera.replay import undistort_table
 from experiments.config import SquareReferenceConfig
 from vsbase.errors import ParameterError, VServoError
@@ -146,12 +147,17 @@ class ReplayExperiment(Experiment):
 
         An ``out_dir`` holding an earlier run, replay or sweep is refused before the tracking unless
         ``force`` (:func:`vservo.session.check_previous_run`); with ``force`` its files are removed only
-        once the tracking has succeeded, just before the new ones are written."""
+        once the tracking has succeeded, just before the new ones are written, and never the recording
+        replayed or its sidecar (``vservo replay runs/r/camera_raw.avi --out runs/r --force``)."""
         if not cfg.source:
             raise ParameterError("source = '' is not allowed: give a video file or an image folder")
         out = Path(out_dir)
+        source = Path(cfg.source)
         if out.exists():  # before the (possibly long) tracking
             prepare_out_dir(out)
+            if source.is_dir() and source.samefile(out):
+                raise ParameterError(f"--out {str(out)!r} is not allowed: it is the image folder being replayed "
+                                     "(its figures would become frames); give another directory")
             check_previous_run(out, force)
         tracker = Tracker(cfg.tracker)
         lens = cfg.lens.arrays()            # a bad calibration file is refused before the tracking
@@ -165,7 +171,7 @@ class ReplayExperiment(Experiment):
             undistort_table(table, *lens)
         interrupt.begin_writing()  # Ctrl-C from here on waits until the files are written (vservo.interrupt)
         out = prepare_out_dir(out)
-        clear_previous_run(out, force)
+        clear_previous_run(out, force, keep=[source, sidecar_path(source)])  # never the recording itself
         write_features_csv(out / "features.csv", table)
         summary = {"experiment": "replay", "source": str(cfg.source), **table.summary,
                    "headline": ["frames", "valid", "invalid", "fps", "track_fps", "decode_fps"]}

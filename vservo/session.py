@@ -161,17 +161,31 @@ def check_previous_run(out: Path, force: bool, held: Sequence[str] = ()) -> bool
     return True
 
 
-def clear_previous_run(out: Path, force: bool) -> None:
+def clear_previous_run(out: Path, force: bool, keep: Sequence[str | Path] = ()) -> None:
     """Refuse to mix new results into ``out`` holding earlier ones, unless ``force`` (then their files go).
 
     The rule of :func:`check_previous_run`; the files removed are those of a run (:data:`RUN_FILES`), a
-    replay (:data:`REPLAY_FILES`), a sweep's ``sweep.csv`` and the figures (``*.png``)."""
+    replay (:data:`REPLAY_FILES`), a sweep's ``sweep.csv`` and the figures (``*.png``), except the files
+    ``keep`` names (the recording a replay reads, and its sidecar)."""
     if not check_previous_run(out, force):
         return
+    kept = [Path(k) for k in keep if Path(k).exists()]
+
+    def remove(path: Path) -> None:
+        if path.exists() and not any(_same_file(path, k) for k in kept):
+            path.unlink()
+
     for name in (*RUN_FILES, *REPLAY_FILES, "sweep.csv"):
-        (out / name).unlink(missing_ok=True)
+        remove(out / name)
     for png in out.glob("*.png"):
-        png.unlink()
+        remove(png)
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.samefile(b)
+    except OSError:
+        return False
 
 
 def event_counts(events: list[dict]) -> dict[str, int]:

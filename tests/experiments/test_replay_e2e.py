@@ -231,3 +231,26 @@ def test_replay_refuses_bad_options_naming_them(tmp_path, capsys):
     assert "128×128 px frame" in err                                  # the frame size the start must lie in
     assert not (tmp_path / "r").exists()
     assert cli.main(["replay", str(video), "--out", str(tmp_path / "ok"), "--set", "tracker.init_px=[100,34]"]) == 0
+
+
+def test_replay_force_into_the_recordings_own_directory_keeps_the_recording(tmp_path, capsys):
+    import cv2
+
+    run_dir = tmp_path / "recorded"
+    run_dir.mkdir()
+    video = _clip(tmp_path).rename(run_dir / "camera_raw.avi")       # `vservo run --video` left it there
+    (run_dir / "summary.json").write_text('{"experiment": "square", "status": "ok"}\n')
+    assert cli.main(["replay", str(video), "--out", str(run_dir)]) == 2
+    assert cli.main(["replay", str(video), "--out", str(run_dir), "--force"]) == 0
+    assert video.exists() and (run_dir / "features.csv").exists()
+    assert json.loads((run_dir / "summary.json").read_text())["experiment"] == "replay"
+    assert cli.main(["replay", str(video), "--out", str(run_dir), "--force"]) == 0       # and again
+    assert video.exists()
+    frames = tmp_path / "frames"                                      # an image folder is not its own --out
+    frames.mkdir()
+    for k in range(3):
+        cv2.imwrite(str(frames / f"f{k}.png"), np.zeros((32, 32), np.uint8))
+    capsys.readouterr()
+    assert cli.main(["replay", str(frames), "--out", str(frames), "--fps", "10"]) == 2
+    assert "image folder being replayed" in capsys.readouterr().err
+    assert sorted(p.name for p in frames.iterdir()) == ["f0.png", "f1.png", "f2.png"]
