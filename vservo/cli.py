@@ -5,7 +5,10 @@ the value and what is allowed; also a file that cannot be read or written);
 3 refused by the stability certificate (a sweep: points refused, none
 failed); 4 run-time fault (diverged, tracking lost past the policy's limit,
 the safety region left, a singularity reached; a sweep: a point failed); 130
-interrupted.  Output paths (``--out``, ``--json``) and every input are checked
+interrupted.  When the reader of the standard output leaves (``vservo ... |
+head``), the rest of the output is dropped and the command ends as it would
+have, with its own exit code; a broken pipe met anywhere else ends it with
+141 (128 + SIGPIPE, the Unix convention).  Output paths (``--out``, ``--json``) and every input are checked
 before any simulation starts.  The fault policies are listed in
 :mod:`experiments.config`.
 """
@@ -13,12 +16,15 @@ before any simulation starts.  The fault policies are listed in
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from vsbase.errors import ConfigurationRefused, ParameterError, VServoError, exit_code_for
+from vsbase.params import check_range
 from vservo import console, interrupt
 from vservo import experiment as registry
 from vservo.session import (
@@ -51,12 +57,21 @@ exit codes: 0 ok, 2 invalid input, 3 refused by the stability certificate, 4 run
 """
 
 
-def _add_config_args(p: argparse.ArgumentParser) -> None:
+#: the ``--set`` examples each subcommand's help shows: keys that command has (tests/test_readme_commands.py)
+SET_EXAMPLES = {
+    "run": "controller.k3=0, camera.fps=100",                          # of the square (the default experiment)
+    "check": "controller.k3=0, camera.fps=100",
+    "replay": "tracker.threshold_mode=otsu, controller.robot=three_rrr",
+    "calibrate": "tracker.threshold_mode=otsu",
+    "sweep": "duration_s=3, seed=2",                                   # keys every experiment has
+}
+
+
+def _add_config_args(p: argparse.ArgumentParser, command: str) -> None:
     p.add_argument("--config", metavar="FILE.toml", help="TOML file of configuration values "
                    "(tables as in the run's config.toml)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one configuration key, dotted (controller.k3=0, camera.fps=100); "
-                        "repeatable")
+                   help=f"override one configuration key, dotted ({SET_EXAMPLES[command]}); repeatable")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -74,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "events.csv and figures into --out.")
     p.add_argument("name", help="experiment name (see `vservo list`)")
     p.add_argument("--out", metavar="DIR", help="results directory (default runs/<name>-<timestamp>/)")
-    _add_config_args(p)
+    _add_config_args(p, "run")
     p.add_argument("--video", action="store_true", help="also write camera.mp4 of what the controller saw")
     p.add_argument("--uncertified", action="store_true",
                    help="run even if the stability certificate refuses the configuration "
@@ -86,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("check", help="print the stability certificate only (no simulation)")
     p.add_argument("name", help="experiment name")
-    _add_config_args(p)
+    _add_config_args(p, "check")
 
     p = sub.add_parser("replay", help="recorded frames through the tracker (and the controller, open loop)",
                        description="Track a video file or an image folder; writes features.csv "
@@ -97,7 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, help="frame rate [1/s] when the source has none")
     p.add_argument("--max-frames", type=int, metavar="N",
                    help="stop after N frames (needed for a live device index such as 0)")
-    _add_config_args(p)
+    _add_config_args(p, "replay")
+    p.add_argument("--force", action="store_true",
+                   help="replace an earlier run in --out (otherwise such a directory is refused)")
 
     p = sub.add_parser("calibrate", help="fit the planar camera (h, θ, handedness, offset) from a recording "
                        "and the robot's joint log; writes a TOML for --config",
@@ -117,7 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="RANSAC inlier distance [px] (default 1)")
     p.add_argument("--fps", type=float, help="frame rate [1/s] when the video has none")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="tracker.KEY=VALUE",
-                   help="tracker setting for a video (repeatable)")
+                   help=f"tracker setting for a video ({SET_EXAMPLES['calibrate']}); repeatable")
 
     p = sub.add_parser("sweep", help="run a grid of configurations in parallel, one directory per point",
                        description="Run the Cartesian product of --grid values; writes one run directory "
@@ -128,7 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", help="experiment name")
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="values of one configuration key; repeat for more axes")
-    _add_config_args(p)
+    _add_config_args(p, "sweep")
     p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: all cores)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask distributed cluster at ADDRESS instead (needs dask[distributed])")
@@ -136,6 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--uncertified", action="store_true", help="run points the certificate refuses")
     p.add_argument("--no-plots", action="store_true",
                    help="no figures in the point directories (faster: drawing them costs more than a short run)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an earlier run in --out (otherwise such a directory is refused)")
 
     p = sub.add_parser("bench", help="measure speed: real-time factors and per-update costs")
     p.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
@@ -218,13 +237,17 @@ def _cmd_check(args) -> int:
 
 def _cmd_replay(args) -> int:
     exp = registry.get("replay")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise ParameterError(f"--max-frames = {args.max_frames} is not allowed: expected an integer >= 1")
+    if args.fps is not None:
+        check_range("--fps", args.fps, 0.0, 1e5, lo_open=True)
     sets = list(args.sets) + [f"source={args.source}"] + ([f"fps={args.fps!r}"] if args.fps is not None else [])
     sets += [f"max_frames={args.max_frames}"] if args.max_frames is not None else []
     cfg = exp.resolve_config(args.config, sets)
     out, created = _results_dir(args.out, "replay")
     try:
         with interrupt.sigint_guard(), interrupt.guarded():
-            summary = exp.replay(cfg, out)
+            summary = exp.replay(cfg, out, force=args.force)
             late_stop = interrupt.requested()
     except BaseException:
         if created:
@@ -254,7 +277,7 @@ def _cmd_sweep(args) -> int:
     try:
         rows = sweep(args.name, args.grid, out, sets=args.sets, config_file=args.config,
                      workers=args.workers, scheduler=args.scheduler, uncertified=args.uncertified,
-                     plots=not args.no_plots)
+                     plots=not args.no_plots, force=args.force)
     except BaseException:
         if created:
             remove_if_empty(out)
@@ -286,26 +309,71 @@ def _cmd_bench(args) -> int:
     return EXIT_OK
 
 
+#: the exit code of a command stopped by a broken pipe (128 + SIGPIPE, as if the signal had ended it)
+EXIT_BROKEN_PIPE = 128 + getattr(signal, "SIGPIPE", 13)
+
+
+def _silence_stdout(stream) -> None:
+    """Send what is still to be written to ``stream``'s file descriptor to /dev/null (its reader has left)."""
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, stream.fileno())
+        os.close(devnull)
+
+
+class _StdoutGuard:
+    """``sys.stdout`` while a command runs: once the reader has left (a broken pipe), the rest of the
+    output is dropped and the command goes on to its own exit code (its files complete)."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.broken = False
+
+    def _broke(self) -> None:
+        self.broken = True
+        _silence_stdout(self._stream)
+
+    def write(self, text: str) -> int:
+        if not self.broken:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._broke()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.broken:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._broke()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 COMMANDS = {"list": _cmd_list, "run": _cmd_run, "check": _cmd_check, "replay": _cmd_replay,
             "calibrate": _cmd_calibrate, "sweep": _cmd_sweep, "bench": _cmd_bench}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return EXIT_INVALID
+    stdout = sys.stdout
+    sys.stdout = guard = _StdoutGuard(stdout)
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)  # --help, a usage error: SystemExit, their output guarded too
+        if args.command is None:
+            parser.print_help()
+            return EXIT_INVALID
         return COMMANDS[args.command](args)
     except VServoError as exc:
         what = ("refused: " if isinstance(exc, ConfigurationRefused) else "error: " if isinstance(exc, ParameterError)
                 else f"run-time fault: {type(exc).__name__}: ")
         print(f"vservo: {what}{exc}", file=sys.stderr)
         return exit_code_for(exc)
-    except BrokenPipeError:  # `vservo ... | head`: the reader left, nothing more to say
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return EXIT_OK
+    except BrokenPipeError:  # a pipe broken outside the guarded standard output: the Unix convention
+        _silence_stdout(stdout)
+        return EXIT_BROKEN_PIPE
     except OSError as exc:  # a file we were told to read or write: name it, no traceback
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"vservo: error: {where}{exc.strerror or exc}", file=sys.stderr)
@@ -313,6 +381,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("vservo: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        guard.flush()  # a reader that left is found here, not at the interpreter's exit
+        sys.stdout = stdout
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -202,3 +202,77 @@ def test_replay_without_the_sidecar_maps_the_force_at_the_robots_home_configurat
 
     assert residual(bare, tmp_path / "bare") < 1e-6                      # one map: the home configuration
     assert residual(o.out_dir / "camera_raw.avi", tmp_path / "side") > 1e-4   # the map moves with the robot
+
+
+# ----------------------------------------------------------------------------- review: nothing is lost
+def _clip(tmp_path, n=12):
+    from tests.camera import footage as fg
+
+    rng = np.random.default_rng(3)
+    frames = [fg.frame(fg.flat(), [(u, v, fg.R_PX)], rng=rng) for u, v in fg.path(n)]
+    return fg.write_video(tmp_path / "clip.avi", frames, "MJPG")
+
+
+def test_replay_into_an_earlier_run_or_replay_is_refused_unless_force(tmp_path, capsys):
+    video = _clip(tmp_path)
+    run_dir = tmp_path / "recorded"                      # what an earlier `vservo run` left
+    run_dir.mkdir()
+    (run_dir / "summary.json").write_text('{"experiment": "square", "status": "ok"}\n')
+    (run_dir / "log.csv").write_text("t_s\n0\n")
+    assert cli.main(["replay", str(video), "--out", str(run_dir)]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "earlier run" in err and "--force" in err and "Traceback" not in err
+    assert json.loads((run_dir / "summary.json").read_text())["experiment"] == "square"   # untouched
+    assert not (run_dir / "features.csv").exists()
+    # an earlier replay with the controller: its controller_log.csv / torques.png are not left beside new files
+    out = tmp_path / "r"
+    assert cli.main(["replay", str(video), "--out", str(out), "--set", "controller.robot=three_rrr"]) == 0
+    assert (out / "controller_log.csv").exists() and (out / "torques.png").exists()
+    before = (out / "features.csv").read_text()
+    assert cli.main(["replay", str(video), "--out", str(out)]) == 2
+    assert (out / "features.csv").read_text() == before and (out / "controller_log.csv").exists()
+    # a --force that fails in the tracking keeps the earlier results
+    assert cli.main(["replay", str(tmp_path / "missing.avi"), "--out", str(out), "--force"]) == 2
+    assert (out / "controller_log.csv").exists()
+    assert cli.main(["replay", str(video), "--out", str(out), "--force"]) == 0
+    assert not (out / "controller_log.csv").exists() and not (out / "torques.png").exists()
+    assert json.loads((out / "summary.json").read_text())["files"] == ["features.csv"]
+    assert cli.main(["replay", str(video), "--out", str(run_dir), "--force"]) == 0
+    assert not (run_dir / "log.csv").exists() and (run_dir / "features.csv").exists()
+
+
+def test_replay_refuses_bad_options_naming_them(tmp_path, capsys):
+    video = _clip(tmp_path)
+    for args, said in ((["--max-frames", "0"], "--max-frames = 0 is not allowed"),
+                       (["--fps", "nan"], "--fps = nan is not allowed"),
+                       (["--set", "tracker.init_px=[500,500]"], "tracker.init_px = [500, 500] is not allowed")):
+        capsys.readouterr()
+        assert cli.main(["replay", str(video), "--out", str(tmp_path / "r"), *args]) == 2
+        err = capsys.readouterr().err
+        assert said in err and "Traceback" not in err
+    assert "128×128 px frame" in err                                  # the frame size the start must lie in
+    assert not (tmp_path / "r").exists()
+    assert cli.main(["replay", str(video), "--out", str(tmp_path / "ok"), "--set", "tracker.init_px=[100,34]"]) == 0
+
+
+def test_replay_force_into_the_recordings_own_directory_keeps_the_recording(tmp_path, capsys):
+    import cv2
+
+    run_dir = tmp_path / "recorded"
+    run_dir.mkdir()
+    video = _clip(tmp_path).rename(run_dir / "camera_raw.avi")       # `vservo run --video` left it there
+    (run_dir / "summary.json").write_text('{"experiment": "square", "status": "ok"}\n')
+    assert cli.main(["replay", str(video), "--out", str(run_dir)]) == 2
+    assert cli.main(["replay", str(video), "--out", str(run_dir), "--force"]) == 0
+    assert video.exists() and (run_dir / "features.csv").exists()
+    assert json.loads((run_dir / "summary.json").read_text())["experiment"] == "replay"
+    assert cli.main(["replay", str(video), "--out", str(run_dir), "--force"]) == 0       # and again
+    assert video.exists()
+    frames = tmp_path / "frames"                                      # an image folder is not its own --out
+    frames.mkdir()
+    for k in range(3):
+        cv2.imwrite(str(frames / f"f{k}.png"), np.zeros((32, 32), np.uint8))
+    capsys.readouterr()
+    assert cli.main(["replay", str(frames), "--out", str(frames), "--fps", "10"]) == 2
+    assert "image folder being replayed" in capsys.readouterr().err
+    assert sorted(p.name for p in frames.iterdir()) == ["f0.png", "f1.png", "f2.png"]
