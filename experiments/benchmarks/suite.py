@@ -29,11 +29,11 @@ import numpy as np
 
 from experiments.benchmarks import bench_camera, bench_control, bench_gym, bench_robots
 
-#: issue 7's targets on the 2-core reference machine
+#: the targets, set on the 2-core machine where the reference loop took about 19 ms
 TARGETS = {"square.realtime_factor": (">=", 20.0), "circle.realtime_factor": (">=", 30.0),
            "plant_us_per_ms": ("<=", 30.0), "terms_us": ("<=", 20.0), "ibvs_us": ("<=", 15.0),
-           "ctc_us": ("<=", 25.0), "render_track_128_us": ("<=", 30.0), "track_640x480_fps": (">=", 2000.0),
-           "gym.env_to_runner": ("<=", 1.2)}
+           "ctc_us": ("<=", 25.0), "render_track_128_us": ("<=", 30.0), "track_128x128_fps": (">=", 10000.0),
+           "track_640x480_fps": (">=", 2000.0), "gym.env_to_runner": ("<=", 1.2)}
 
 REALTIME_CASES = (("square", "square", ()), ("square_no_render", "square", ("camera.render=false",)),
                   ("square_fivebar", "square-fivebar", ()), ("circle", "circle", ()))
@@ -289,7 +289,7 @@ def rows(r: dict) -> list[tuple[str, str, str]]:
             ("square frame: track / whole capture", f"{sf['track_us']:.1f} / {sf['capture_us']:.1f} µs", "")]
     for size, v in r["tracker"].items():
         out.append((f"track {size} FFV1 video (ROI)", f"{v['track_fps']:.0f} frames/s",
-                    tgt("track_640x480_fps") if size == "640x480" else ""))
+                    tgt(f"track_{size}_fps") if f"track_{size}_fps" in TARGETS else ""))
     g = r["gym"]
     if "skipped" in g:
         out.append(("gym vservo/Square-v0", g["skipped"], ""))
