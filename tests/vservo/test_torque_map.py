@@ -131,3 +131,65 @@ def test_negative_threshold_is_refused():
 def test_bad_shapes(S, u):
     with pytest.raises(ParameterError):
         torque_map(S, u)
+
+
+# --- gaps found by mutation testing (docs/development.md, "Mutation testing") ---
+
+@pytest.mark.parametrize("m,factor", [(2, 1.5), (2, 2.5), (3, 2.5), (3, 3.5), (4, 3.5), (4, 4.5)])
+def test_singular_exactly_when_numpy_matrix_rank_says_so(m, factor):
+    """The singularity test is numpy's matrix_rank tolerance σ_min ≤ max(m, 2)·ε·σ_max: S = diag(1, f·ε)
+    padded with zero rows is singular for f just below m and regular just above it (the factor m, not 2
+    or 3 for every m)."""
+    S = np.zeros((m, 2))
+    S[0, 0], S[1, 1] = 1.0, factor * np.finfo(float).eps
+    if np.linalg.matrix_rank(S) < 2:
+        with pytest.raises(SingularConfiguration):
+            torque_map(S, [1.0, 1.0])
+    else:
+        tau = torque_map(S, [1.0, 1.0])
+        assert np.allclose(tau, np.linalg.lstsq(S.T, [1.0, 1.0], rcond=None)[0], rtol=1e-12)
+
+
+def test_exact_rationals_are_converted_to_float():
+    """S and u are taken as float arrays: Fractions (an object array without the conversion, which the
+    finiteness check and the SVD refuse) give the numbers of their float values."""
+    from fractions import Fraction as F
+    S = [[F(1, 3), F(2)], [F(-1), F(1, 7)], [F(0), F(5, 2)]]
+    u = [F(1, 2), F(-3)]
+    Sf, uf = np.array(S, dtype=float), np.array(u, dtype=float)
+    assert np.array_equal(torque_map(S, u), torque_map(Sf, uf))
+    assert np.array_equal(torque_map(Sf, u), torque_map(Sf, uf))
+    assert sigma_min(S) == sigma_min(Sf) == np.linalg.svd(Sf, compute_uv=False)[-1]
+
+
+def test_sigma_min_is_the_last_singular_value_for_any_row_count():
+    # a 1×2 S has a single singular value, its norm (the smallest and the largest)
+    assert sigma_min([[3.0, 4.0]]) == pytest.approx(5.0, rel=1e-15)
+    S = np.array([[2.0, 0.0], [0.0, 0.5], [0.0, 0.0]])
+    assert sigma_min(S) == pytest.approx(0.5, rel=1e-15)
+
+
+@pytest.mark.parametrize("S,u,message", [
+    (np.ones((1, 2)), np.ones(2), r"^S of shape \(1, 2\) is not allowed: expected \(m, 2\) with m >= 2$"),
+    (np.ones((3, 2)), np.ones(3), r"^u of shape \(3,\) is not allowed: expected \(2,\)$"),
+    (np.full((3, 2), np.inf), np.ones(2), r"^S and u must be finite$"),
+    (np.ones((3, 2)), [np.nan, 0.0], r"^S and u must be finite$"),
+])
+def test_bad_input_messages(S, u, message):
+    with pytest.raises(ParameterError, match=message):
+        torque_map(S, u)
+
+
+def test_negative_threshold_names_the_parameter():
+    with pytest.raises(ParameterError) as info:
+        torque_map_info(np.eye(2), [1.0, 0.0], damping_threshold=-1.0)
+    assert info.value.key == "damping_threshold"
+    assert str(info.value).startswith("damping_threshold = -1.0 is not allowed")
+
+
+def test_singular_message_in_full():
+    # the whole message (its parts are built from several literals): the numbers and the way out
+    with pytest.raises(SingularConfiguration) as info:
+        torque_map([[3.0, 4.0], [6.0, 8.0]], [1.0, 0.5])
+    assert str(info.value) == ("S is singular (σ_min = 0 rad/m, σ_max = 11.2 rad/m): the torque map (Sᵀ)†u does "
+                               "not exist; damping_threshold = 0.0 rad/m (a value > 0 allows the damped inverse)")
