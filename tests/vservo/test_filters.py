@@ -236,3 +236,124 @@ def test_multichannel_steps_equal_single_channel_steps(n):
         for row in u:
             out = multi.step(row.tolist())
             assert out == [f.step([v])[0] for f, v in zip(singles, row)]
+
+
+# --- gaps found by mutation testing (docs/development.md, "Mutation testing") ---
+
+def _mimo():
+    """A 2-state, 2-input, 3-output system with C² ≠ 1, so no entry of C hides a C/α-for-αC swap."""
+    A = np.array([[-3.0, 1.0], [0.5, -2.0]])
+    B = np.array([[1.0, 0.0], [2.0, -1.0]])
+    C = np.array([[3.0, 0.0], [1.0, 2.0], [0.0, -4.0]])
+    D = np.array([[0.5, 0.0], [0.0, 0.0], [1.0, 2.0]])
+    return A, B, C, D
+
+
+@pytest.mark.parametrize("method,scipy_method", [("zoh", "zoh"), ("tustin", "bilinear")])
+def test_discretize_mimo_against_cont2discrete(method, scipy_method):
+    # several states, inputs and outputs: the reshapes of B (n, m), C (p, n), D (p, m) and Tustin's D + αCΓ
+    sys = _mimo()
+    ref = sg.cont2discrete(sys, 0.05, method=scipy_method)[:4]
+    got = discretize(*sys, 0.05, method=method)
+    for r, g in zip(ref, got):
+        assert g.shape == r.shape
+        np.testing.assert_allclose(g, r, rtol=1e-12, atol=1e-14)
+
+
+def test_discretize_default_is_zoh_and_results_are_two_dimensional():
+    ref = sg.cont2discrete(_cont(), 1e-3, method="zoh")[:4]
+    got = discretize(-2.0 * A, -2.0 * A ** 3, 1.0, A * A, 1e-3)   # scalars: 1×1 matrices, as scipy's
+    for r, g in zip(ref, got):
+        assert g.shape == (1, 1)
+        assert g[0, 0] == pytest.approx(r[0, 0], rel=1e-10)
+    # one state, two outputs: C is (2, 1), D (2, 1)
+    Phi, Gam, C, D = discretize([[-1.0]], [[1.0]], [1.0, 2.0], [0.0, 3.0], 0.1)
+    assert C.shape == (2, 1) and D.shape == (2, 1) and D[1, 0] == 3.0
+
+
+@pytest.mark.parametrize("method", ["zoh", "tustin"])
+def test_discretize_takes_exact_numbers_as_floats(method):
+    """Integers and Fractions are converted to float arrays: the results are those of the float model, as
+    float64 (an object array of Fractions would reach numpy.linalg, which refuses it)."""
+    from fractions import Fraction as F
+    A = [[F(-3), F(1)], [F(1, 2), F(-2)]]
+    B = [[F(1), F(0)], [F(2), F(-1)]]
+    C = [[F(3), F(0)], [F(1), F(2)], [F(0), F(-4)]]
+    D = [[F(1, 2), F(0)], [F(0), F(0)], [F(1), F(2)]]
+    ref = discretize(*_mimo(), 0.05, method=method)
+    got = discretize(A, B, C, D, 0.05, method=method)
+    for r, g in zip(ref, got):
+        assert g.dtype == np.float64
+        np.testing.assert_array_equal(g, r)
+
+
+@pytest.mark.parametrize("method", ["zoh", "tustin"])
+@pytest.mark.parametrize("shape", [(1, 2), (2, 3)])
+def test_discretize_refuses_a_non_square_A(method, shape):
+    # (a column A, n×1, is not refused: numpy broadcasts it over the n×n block; left out here)
+    with pytest.raises(ValueError):
+        discretize(np.ones(shape), np.ones((shape[0], 1)), np.ones((1, shape[0])), [[0.0]], 0.01, method=method)
+
+
+@pytest.mark.parametrize("make,key", [
+    (lambda: discretize(*_cont(), 0.0), "dt"),
+    (lambda: discretize(*_cont(), 1e-3, method="zoh_mean"), "method"),   # the generic one has zoh and tustin
+    (lambda: lead_filter_ss(-1.0, 1e-3), "a"),
+    (lambda: lead_filter_ss(A, 0.0), "dt"),
+    (lambda: lead_filter_ss(A, 1e-3, "euler"), "method"),
+    (lambda: LeadFilter(0.0, 1e-3), "a"),
+    (lambda: LeadFilter(A, 0.0), "dt"),
+    (lambda: LeadFilter(A, 1e-3, "euler"), "method"),
+    (lambda: FirstOrderLag(0.0, 1e-3), "omega"),
+    (lambda: FirstOrderLag(20.0, -1e-3), "dt"),
+])
+def test_bad_parameters_name_the_parameter(make, key):
+    with pytest.raises(ParameterError) as info:
+        make()
+    assert info.value.key == key and str(info.value).startswith(f"{key} = ")
+
+
+def test_channel_count_change_message_in_full():
+    f = LeadFilter(A, 1e-3)
+    f.step([1.0, 2.0])
+    with pytest.raises(ParameterError) as info:
+        f.step([1.0, 2.0, 3.0])
+    assert str(info.value) == ("Y has 3 channels: expected 2 (the filter's state); "
+                               "reset() the filter to change the number of channels")
+
+
+def test_check_method_names_the_setting():
+    from vservo.filters import check_method
+    assert check_method("tustin") == "tustin"
+    with pytest.raises(ParameterError) as info:
+        check_method("euler")
+    assert info.value.key == "discretization" and str(info.value).startswith("discretization = 'euler'")
+
+
+def test_update_takes_any_real_numbers_and_keeps_the_shape():
+    """update() converts its input to a float array: Decimals (which a float cannot be multiplied with) give
+    the numbers of their float values, and the output has the input's shape."""
+    from decimal import Decimal
+    Y = [[Decimal("1.5"), Decimal("-2")], [Decimal("0.25"), Decimal("4")]]
+    Yf = np.array(Y, dtype=float)
+    for make in (lambda: LeadFilter(A, 1e-3), lambda: FirstOrderLag(20.0, 1e-3)):
+        f, g = make(), make()
+        for _ in range(3):
+            out, ref = f.update(Y), g.update(Yf)
+            assert out.shape == (2, 2) and out.dtype == np.float64
+            np.testing.assert_array_equal(out, ref)
+
+
+def test_rest_state_is_the_fixed_point_of_a_constant_input():
+    """rest_state(Y0) = Γ Y0/(1 − Φ): one step from it with Y = Y0 returns there with ϑ = 0 (for every method)."""
+    for method in ("zoh", "zoh_mean", "tustin"):
+        f = LeadFilter(A, 1e-3, method)
+        phi, gam, c, d = f.state_space
+        Y0 = np.array([3.0, -1.5])
+        xs = f.rest_state(Y0)
+        np.testing.assert_allclose(xs, gam * Y0 / (1.0 - phi), rtol=1e-15)
+        np.testing.assert_allclose(phi * xs + gam * Y0, xs, rtol=1e-12)     # a fixed point of ξ ← Φξ + ΓY0
+        np.testing.assert_allclose(c * xs + d * Y0, 0.0, atol=1e-9 * A * A)  # where ϑ = Cξ + DY0 = 0
+        f.reset(Y0)
+        np.testing.assert_allclose(f.state, xs, rtol=1e-15)
+        assert f.rest_state(2.0).shape == ()
