@@ -87,6 +87,8 @@ def discretize(A, B, C, D, dt: float, method: str = "zoh"):
     check_positive("dt", dt)
     check_choice("method", method, ("zoh", "tustin"))
     A = np.atleast_2d(np.asarray(A, dtype=float))
+    if A.ndim != 2 or A.shape[0] != A.shape[1]:
+        raise ParameterError(f"A of shape {A.shape} is not allowed: expected a square (n, n) matrix")
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     C = np.asarray(C, dtype=float).reshape(-1, A.shape[0])
     D = np.asarray(D, dtype=float).reshape(C.shape[0], B.shape[1])

@@ -288,10 +288,10 @@ def test_discretize_takes_exact_numbers_as_floats(method):
 
 
 @pytest.mark.parametrize("method", ["zoh", "tustin"])
-@pytest.mark.parametrize("shape", [(1, 2), (2, 3)])
+@pytest.mark.parametrize("shape", [(1, 2), (2, 1), (2, 3), (2, 2, 2)])
 def test_discretize_refuses_a_non_square_A(method, shape):
-    # (a column A, n×1, is not refused: numpy broadcasts it over the n×n block; left out here)
-    with pytest.raises(ValueError):
+    # a column A (n×1) used to be broadcast over the n×n block of the zoh exponential and over I − αdtA
+    with pytest.raises(ParameterError, match=rf"^A of shape \({shape[0]}, .* is not allowed: expected a square"):
         discretize(np.ones(shape), np.ones((shape[0], 1)), np.ones((1, shape[0])), [[0.0]], 0.01, method=method)
 
 
@@ -357,3 +357,6 @@ def test_rest_state_is_the_fixed_point_of_a_constant_input():
         f.reset(Y0)
         np.testing.assert_allclose(f.state, xs, rtol=1e-15)
         assert f.rest_state(2.0).shape == ()
+        # any real numbers, as floats (a float times an object array of Decimals would raise)
+        from decimal import Decimal
+        np.testing.assert_array_equal(f.rest_state([Decimal("3"), Decimal("-1.5")]), xs)
