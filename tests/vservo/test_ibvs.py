@@ -433,3 +433,99 @@ def test_force_fades_back_in_after_reacquisition():
     phi = 1.0 - (1.0 - phi_r) * math.exp(-(0.122 - 0.122) / 0.01)
     np.testing.assert_allclose([log["ux_N"], log["uy_N"]], phi * law, rtol=1e-9)
     assert log["tracking"] == 1.0
+
+
+# --- gaps found by mutation testing (docs/development.md, "Mutation testing") ---
+
+@pytest.mark.parametrize("name", ["a", "k1", "k2", "k3"])
+def test_bad_gain_is_refused_under_its_own_key(name):
+    with pytest.raises(ParameterError) as info:
+        IBVSPIDGains(**{name: -1.0})
+    assert info.value.key == name and str(info.value).startswith(f"{name} = -1.0 is not allowed")
+
+
+@pytest.mark.parametrize("kw,key", [
+    ({"discretization": "euler"}, "discretization"),
+    ({"invalid_policy": "coast"}, "invalid_policy"),
+    ({"decay_tau_s": 0.0}, "decay_tau_s"),
+    ({"lost_timeout_s": 0.0}, "lost_timeout_s"),
+    ({"reacquire_frames": 0}, "reacquire_frames"),
+    ({"reacquire_frames": 1001}, "reacquire_frames"),
+    ({"brake_damping_Nms_per_rad": -1.0}, "brake_damping_Nms_per_rad"),
+    ({"damping_threshold": -1.0}, "damping_threshold"),
+    ({"tau_max_Nm": (1.0, 0.0, 1.0)}, "tau_max_Nm[1]"),
+    ({"tau_max_Nm": (-1.0,)}, "tau_max_Nm[0]"),
+])
+def test_bad_option_is_refused_under_its_own_key(kw, key):
+    with pytest.raises(ParameterError) as info:
+        IBVSPIDOptions(**kw)
+    assert info.value.key == key and str(info.value).startswith(f"{key} = ")
+
+
+def test_option_limits_that_are_allowed_and_the_anti_windup_message():
+    o = IBVSPIDOptions(reacquire_frames=1000, brake_damping_Nms_per_rad=0.0, damping_threshold=0.0,
+                       anti_windup=True, tau_max_Nm=(1.0, 2.0))
+    assert o.reacquire_frames == 1000 and o.tau_max_Nm == (1.0, 2.0)
+    assert IBVSPIDOptions(reacquire_frames=1).reacquire_frames == 1
+    with pytest.raises(ParameterError) as info:
+        IBVSPIDOptions(anti_windup=True)
+    assert str(info.value) == "anti_windup = True is not allowed without tau_max_Nm (the torque limits)"
+
+
+def test_constructor_refusals_in_full():
+    cam = PlanarCamera(h_px_per_m=1800.0, handedness=-1)
+    ref = ConstantReference((0, 0))
+    with pytest.raises(ParameterError) as info:
+        IBVSPID((150.0, 1e-6, 1e-8, 0.0), PointMassRobot(), cam, ref)
+    assert str(info.value) == "gains = (150.0, 1e-06, 1e-08, 0.0) is not allowed: expected IBVSPIDGains"
+    with pytest.raises(ParameterError) as info:
+        IBVSPID(IBVSPIDGains(), PointMassRobot(), "camera", ref)
+    assert str(info.value) == "camera_estimate = 'camera' is not allowed: expected PlanarCamera"
+    for kw, key in (({"control_dt_s": 0.0}, "control_dt_s"), ({"frame_period_s": -1e-3}, "frame_period_s")):
+        with pytest.raises(ParameterError) as info:
+            IBVSPID(IBVSPIDGains(), PointMassRobot(), cam, ref, **kw)
+        assert info.value.key == key
+    with pytest.raises(ParameterError) as info:
+        IBVSPID(IBVSPIDGains(), PointMassRobot(), cam, ref,
+                options=IBVSPIDOptions(anti_windup=True, tau_max_Nm=(1.0, 1.0)))
+    assert str(info.value) == "tau_max_Nm has 2 entries: expected n_active = 3"
+    # one limit per joint is accepted; the frame period defaults to the control period (the filter's dt)
+    ctrl = IBVSPID(IBVSPIDGains(), PointMassRobot(), cam, ref, control_dt_s=2e-3,
+                   options=IBVSPIDOptions(anti_windup=True, tau_max_Nm=(1.0, 1.0, 1.0)))
+    assert ctrl.frame_period_s == 2e-3 and ctrl.filter.dt == 2e-3
+    assert IBVSPID(IBVSPIDGains(), PointMassRobot(), cam, ref, frame_period_s=5e-3).filter.dt == 5e-3
+
+
+def test_handedness_refusal_message_in_full():
+    from vservo.ibvs import check_handedness, same_handedness
+    cam = PlanarCamera(h_px_per_m=1800.0, handedness=-1)
+    est = PlanarCamera(h_px_per_m=1800.0, handedness=1)
+    assert same_handedness(cam, cam) and not same_handedness(est, cam)
+    check_handedness(cam, cam)   # the same handedness: nothing raised
+    tail = ("camera estimate handedness = 1 differs from the camera's -1: with a mirrored R̂ the IBVS loop "
+            "diverges for every rotation estimate (the image handedness F enters R̂ = R(θ̂)F̂); give the "
+            "controller an estimate with the camera's handedness")
+    with pytest.raises(ConfigurationRefused) as info:
+        check_handedness(est, cam)
+    assert str(info.value) == tail
+    with pytest.raises(ConfigurationRefused) as info:
+        check_handedness(est, cam, key="camera.handedness_error = true", certificate="cert")
+    assert str(info.value) == "camera.handedness_error = true: " + tail
+    assert info.value.certificate == "cert"
+
+
+def test_lost_too_long_allows_1e_9_s_of_round_off():
+    from vservo.ibvs import lost_too_long
+    assert not lost_too_long(0.6, 0.1, 0.5)                 # exactly the timeout: not past it
+    assert not lost_too_long(0.6 + 0.9e-9, 0.1, 0.5)        # within the allowance
+    assert lost_too_long(0.6 + 1.1e-9, 0.1, 0.5)
+    assert lost_too_long(0.7, 0.1, 0.5) and not lost_too_long(0.5, 0.1, 0.5)
+
+
+def test_lost_reason_in_full():
+    opts = IBVSPIDOptions(lost_timeout_s=0.05, raise_on_lost=False, reacquire_frames=4)
+    ctrl, robot, cam = make(options=opts)
+    simulate(ctrl, robot, cam, T=0.2, invalid=lambda k: k >= 100)
+    assert ctrl.lost   # the reason is updated on every tick: at t = 0.199 s, 0.100 s after the last valid frame
+    assert ctrl.lost_reason == ("tracking not re-established for 0.100 s (lost_timeout_s = 0.05 s, "
+                                "reacquire_frames = 4)")
