@@ -463,8 +463,7 @@ class IBVSPID:
                 return 1.0
             t_r, phi_r = self._fade_in
             return 1.0 - (1.0 - phi_r) * math.exp(-(t_s - t_r) / tau)
-        if self._blind_t is None:
-            return 1.0
+        # blind: _blind_t is set, since a law with a feature (_X) is not tracking only after an invalid frame
         return self._phi_out * math.exp(-(t_s - self._blind_t) / tau)
 
     # ------------------------------------------------------------------ helpers

@@ -493,6 +493,19 @@ def test_constructor_refusals_in_full():
     ctrl = IBVSPID(IBVSPIDGains(), PointMassRobot(), cam, ref, control_dt_s=2e-3,
                    options=IBVSPIDOptions(anti_windup=True, tau_max_Nm=(1.0, 1.0, 1.0)))
     assert ctrl.frame_period_s == 2e-3 and ctrl.filter.dt == 2e-3
+
+    # a model that does not say how many joints it drives (n_active None or absent): the limits are not counted
+    robot = PointMassRobot()
+    robot.n_active = None
+    IBVSPID(IBVSPIDGains(), robot, cam, ref, options=IBVSPIDOptions(anti_windup=True, tau_max_Nm=(1.0, 1.0)))
+
+    class Bare:
+        actuation_rows = PointMassRobot().actuation_rows
+    ctrl = IBVSPID(IBVSPIDGains(), Bare(), cam, ref, options=IBVSPIDOptions(anti_windup=True, tau_max_Nm=(1.0, 1.0)))
+    assert ctrl.filter.method == "zoh_mean"
+    # the lead filter uses the options' discretisation
+    zoh = IBVSPID(IBVSPIDGains(), Bare(), cam, ref, options=IBVSPIDOptions(discretization="zoh"))
+    assert zoh.filter.method == "zoh"
     assert IBVSPID(IBVSPIDGains(), PointMassRobot(), cam, ref, frame_period_s=5e-3).filter.dt == 5e-3
 
 
@@ -517,6 +530,7 @@ def test_handedness_refusal_message_in_full():
 def test_lost_too_long_allows_1e_9_s_of_round_off():
     from vservo.ibvs import lost_too_long
     assert not lost_too_long(0.6, 0.1, 0.5)                 # exactly the timeout: not past it
+    assert not lost_too_long(0.5 + 1e-9, 0.0, 0.5)          # exactly the timeout and the allowance: not yet
     assert not lost_too_long(0.6 + 0.9e-9, 0.1, 0.5)        # within the allowance
     assert lost_too_long(0.6 + 1.1e-9, 0.1, 0.5)
     assert lost_too_long(0.7, 0.1, 0.5) and not lost_too_long(0.5, 0.1, 0.5)
@@ -529,3 +543,27 @@ def test_lost_reason_in_full():
     assert ctrl.lost   # the reason is updated on every tick: at t = 0.199 s, 0.100 s after the last valid frame
     assert ctrl.lost_reason == ("tracking not re-established for 0.100 s (lost_timeout_s = 0.05 s, "
                                 "reacquire_frames = 4)")
+
+
+def test_force_and_brake_fade_over_the_ticks_after_reacquisition():
+    """After re-acquisition at t_r the weight φ(t) = 1 − (1 − φ_r) e^{−(t−t_r)/τ_d} grows tick by tick: the force
+    is φ·u_law and the brake (1 − φ)·D·q̇ fades out (checked on the ticks after t_r, where e^{…} ≠ 1)."""
+    from vservo.torque_map import torque_map
+    tau_d = 0.01
+    opts = IBVSPIDOptions(invalid_policy="hold", decay_tau_s=tau_d, lost_timeout_s=1.0)
+    ctrl, robot, cam = make(options=opts)
+    xs, _ = simulate(ctrl, robot, cam, T=0.123, invalid=lambda k: 100 <= k < 120)   # re-acquired at 0.122 s
+    assert ctrl.tracking
+    phi_r = math.exp(-(0.122 - 0.100) / tau_d)
+    g, D = ctrl.gains, opts.brake_damping_Nms_per_rad
+    qd = np.array([0.3, -0.2, 0.1])
+    for k in range(123, 140):
+        t = k * 1e-3
+        ctrl.measure(t, Measurement(t, cam.to_image(xs[-1]), True))
+        tau = ctrl.step(t, np.zeros(3), qd)
+        log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+        a2 = g.a ** 2
+        law = g.k1 * a2 * np.array([log["Y1_px"], log["Y2_px"]]) + g.k2 * a2 * np.array([log["vt1"], log["vt2"]])
+        phi = 1.0 - (1.0 - phi_r) * math.exp(-(t - 0.122) / tau_d)
+        np.testing.assert_allclose([log["ux_N"], log["uy_N"]], phi * law, rtol=1e-9)
+        np.testing.assert_allclose(tau, torque_map(robot.S, phi * law) - (1.0 - phi) * D * qd, rtol=1e-9, atol=1e-15)
