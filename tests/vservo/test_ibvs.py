@@ -567,3 +567,10 @@ def test_force_and_brake_fade_over_the_ticks_after_reacquisition():
         phi = 1.0 - (1.0 - phi_r) * math.exp(-(t - 0.122) / tau_d)
         np.testing.assert_allclose([log["ux_N"], log["uy_N"]], phi * law, rtol=1e-9)
         np.testing.assert_allclose(tau, torque_map(robot.S, phi * law) - (1.0 - phi) * D * qd, rtol=1e-9, atol=1e-15)
+
+
+def test_gains_are_stored_as_the_checked_floats():
+    # integers and numpy scalars are stored as Python floats (the checkers' return values), k3 = 0 included
+    g = IBVSPIDGains(a=150, k1=np.float32(0.5), k2=2, k3=0)
+    assert [type(v) for v in (g.a, g.k1, g.k2, g.k3)] == [float] * 4
+    assert (g.a, g.k1, g.k2, g.k3) == (150.0, 0.5, 2.0, 0.0)
