@@ -574,3 +574,131 @@ def test_gains_are_stored_as_the_checked_floats():
     g = IBVSPIDGains(a=150, k1=np.float32(0.5), k2=2, k3=0)
     assert [type(v) for v in (g.a, g.k1, g.k2, g.k3)] == [float] * 4
     assert (g.a, g.k1, g.k2, g.k3) == (150.0, 0.5, 2.0, 0.0)
+
+
+class _MovingRef:
+    """An image reference that moves 2 px per tick along u (so hold, which recomputes the law with the held
+    feature, and decay, which fades the force of the gap, give different forces while blind)."""
+
+    def reset(self):
+        pass
+
+    def xy(self, t_s):
+        return (64.0 + 2000.0 * t_s, 60.0 - 500.0 * t_s)
+
+
+class _SlopedGravity(PointMassRobot):
+    """Joint 'gravity' torques that depend on the joint angles: g + 10 q."""
+
+    def gravity_floats(self, q):
+        return (self.g + 10.0 * np.asarray(q)).tolist()
+
+
+def _blind_law(policy, k3=5.73e-6, damping_threshold=0.0, g=None):
+    """10 valid frames (ticks 0–9), then invalid frames from tick 10: the log and torques of ticks 10–19."""
+    robot = PointMassRobot(g=g) if g is None else _SlopedGravity(g=g)
+    cam = PlanarCamera(h_px_per_m=1000.0, theta_rad=0.3, handedness=1, c_px=(64.0, 64.0))
+    opts = IBVSPIDOptions(invalid_policy=policy, decay_tau_s=0.004, lost_timeout_s=1.0,
+                          damping_threshold=damping_threshold, gravity_compensation=g is not None)
+    ctrl = IBVSPID(IBVSPIDGains(k3=k3), robot, cam, _MovingRef(), frame_period_s=1e-3, options=opts)
+    ctrl.reset()
+    qd = np.array([0.3, -0.2, 0.1])
+    out = []
+    for k in range(20):
+        t = k * 1e-3
+        valid = k < 10
+        uv = np.array([60.0 + 0.3 * k, 62.0 - 0.1 * k]) if valid else np.full(2, np.nan)
+        ctrl.measure(t, Measurement(t, uv, valid, "" if valid else "occluded"))
+        tau = ctrl.step(t, np.zeros(3), qd)
+        out.append((t, dict(zip(ctrl.log_columns, ctrl.log_values())), tau))
+    return ctrl, robot, qd, out
+
+
+@pytest.mark.parametrize("policy", ["hold", "decay"])
+def test_blind_force_of_hold_and_decay_by_hand(policy):
+    """While blind from t_b = 10 ms: decay fades the force of the gap, u = e^{−(t−t_b)/τ_d} u_gap (both axes);
+    hold fades the law recomputed with the held feature, filter output and frozen integral,
+    u = e^{−(t−t_b)/τ_d} (g1 Y + g2 ϑ + g3 I), Y from the moving reference.  The torque is the map of u
+    less the brake D q̇."""
+    from vservo.torque_map import torque_map
+    ctrl, robot, qd, out = _blind_law(policy)
+    g = ctrl.gains
+    a2 = g.a * g.a
+    _, last, _ = out[9]
+    u_gap = np.array([last["ux_N"], last["uy_N"]])
+    I = np.array([last["intY1_px_s"], last["intY2_px_s"]])
+    assert np.all(np.abs(I) > 0) and I[0] != I[1]          # the integral term matters on both axes
+    vt = np.array([last["vt1"], last["vt2"]])
+    X = np.array([60.0 + 2.7, 62.0 - 0.9])                 # the held feature (frame 9)
+    Rh = ctrl.camera_estimate.R_hat
+    for t, log, tau in out[10:]:
+        f = math.exp(-(t - 0.010) / 0.004)
+        if policy == "decay":
+            u = f * u_gap
+        else:
+            Y = Rh.T @ (np.array(_MovingRef().xy(t)) - X)
+            u = f * (g.k1 * a2 * Y + g.k2 * a2 * vt + g.k3 * a2 * I)
+            np.testing.assert_allclose([log["Y1_px"], log["Y2_px"]], Y, rtol=1e-12)
+        np.testing.assert_allclose([log["ux_N"], log["uy_N"]], u, rtol=1e-9)
+        np.testing.assert_allclose(tau, torque_map(robot.S, u) - ctrl.options.brake_damping_Nms_per_rad * qd,
+                                   rtol=1e-9, atol=1e-15)
+        np.testing.assert_array_equal([log["intY1_px_s"], log["intY2_px_s"]], I)   # frozen while blind
+        assert log["tracking"] == 0.0 and log["meas_valid"] == 0.0
+        assert (log["u_ref_px"], log["v_ref_px"]) == _MovingRef().xy(t)
+
+
+def test_blind_log_while_reacquiring_and_a_gap_right_after_reacquisition():
+    """Valid frames while blind (fewer than reacquire_frames) are logged as valid measurements, not tracking;
+    a frame lost again right after re-acquisition, before any tracking tick, fades the last blind force."""
+    ctrl, robot, cam = make(options=IBVSPIDOptions(invalid_policy="decay", decay_tau_s=0.01, lost_timeout_s=1.0,
+                                                   reacquire_frames=3))
+    X = cam.to_image(np.array([0.003, -0.002]))
+    bad = Measurement(0.0, np.full(2, np.nan), False, "occluded")
+    for k in range(15):
+        t = k * 1e-3
+        ctrl.measure(t, Measurement(t, X, True) if k < 5 or k >= 13 else bad)
+        ctrl.step(t, np.zeros(3), np.zeros(3))
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    assert not ctrl.tracking and log["meas_valid"] == 1.0 and log["tracking"] == 0.0   # 2 of 3 frames
+    u_blind = np.array([log["ux_N"], log["uy_N"]])
+    assert np.all(u_blind != 0.0)
+    t = 0.015
+    ctrl.measure(t, Measurement(t, X, True))      # the third: re-acquired ...
+    assert ctrl.tracking
+    ctrl.measure(t, bad)                          # ... and lost again before the next tick
+    ctrl.step(t, np.zeros(3), np.zeros(3))
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    np.testing.assert_allclose([log["ux_N"], log["uy_N"]], u_blind, rtol=1e-12)   # e^0 × the last force
+
+
+def test_blind_torque_map_uses_the_damping_threshold():
+    eps = 2.0 * np.linalg.svd(S3, compute_uv=False)[-1]    # above σ_min(S): damped, blind or not
+    _, _, _, out = _blind_law("hold", damping_threshold=eps)
+    assert all(log["damped"] == 1.0 for _, log, _ in out)
+
+
+@pytest.mark.parametrize("policy", ["hold", "decay", "brake", "stop"])
+def test_gravity_compensation_while_blind_and_before_the_first_frame(policy):
+    """Gravity is compensated while blind except under stop (zero torque), and before the first frame for
+    every policy (the robot is held at rest)."""
+    from vservo.torque_map import torque_map
+    grav = np.array([0.1, -0.2, 0.05])
+    ctrl, robot, qd, out = _blind_law(policy, g=grav)
+    for _t, log, tau in out[10:]:
+        if policy == "stop":
+            np.testing.assert_array_equal(tau, 0.0)
+        else:
+            u = np.array([log["ux_N"], log["uy_N"]])
+            np.testing.assert_allclose(tau, torque_map(robot.S, u) - 0.2 * qd + grav, rtol=1e-9, atol=1e-15)
+    # the gravity torques are those at the joint angles of the tick
+    q = np.array([0.01, 0.02, -0.03])
+    tau = ctrl.step(0.020, q, qd)
+    if policy != "stop":
+        u = ctrl.log_values()[8:10]
+        np.testing.assert_allclose(tau, torque_map(robot.S, u) - 0.2 * qd + grav + 10.0 * q, rtol=1e-9, atol=1e-15)
+    fresh = IBVSPID(IBVSPIDGains(), robot, ctrl.camera_estimate, _MovingRef(),
+                    options=IBVSPIDOptions(invalid_policy=policy, gravity_compensation=True))
+    fresh.reset()
+    np.testing.assert_array_equal(fresh.step(0.0, np.zeros(3), qd), grav)      # no frame yet: gravity only
+    log = dict(zip(fresh.log_columns, fresh.log_values()))
+    assert math.isnan(log["Y1_px"]) and math.isnan(log["Y2_px"]) and log["meas_valid"] == 0.0
