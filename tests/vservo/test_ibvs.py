@@ -702,3 +702,31 @@ def test_gravity_compensation_while_blind_and_before_the_first_frame(policy):
     np.testing.assert_array_equal(fresh.step(0.0, np.zeros(3), qd), grav)      # no frame yet: gravity only
     log = dict(zip(fresh.log_columns, fresh.log_values()))
     assert math.isnan(log["Y1_px"]) and math.isnan(log["Y2_px"]) and log["meas_valid"] == 0.0
+
+
+def test_a_frame_with_one_nan_coordinate_is_invalid():
+    ctrl, robot, cam = make()
+    ctrl.measure(0.0, Measurement(0.0, np.array([np.nan, 64.0]), True))
+    assert not ctrl.tracking and ctrl.n_invalid == 1
+    ctrl.measure(0.0, Measurement(0.0, np.array([64.0, np.inf]), True))
+    assert not ctrl.tracking and ctrl.n_invalid == 2
+
+
+def test_blind_from_the_start_needs_n_valid_frames_like_a_gap():
+    ctrl, robot, cam = make(options=IBVSPIDOptions(reacquire_frames=3, lost_timeout_s=1.0))
+    X = cam.to_image(np.array([0.003, -0.002]))
+    ctrl.measure(0.0, Measurement(0.0, np.full(2, np.nan), False, "no blob"))   # invalid before any valid one
+    for k, tracking in ((1, False), (2, False), (3, True)):
+        ctrl.measure(k * 1e-3, Measurement(k * 1e-3, X, True))
+        assert ctrl.tracking == tracking
+
+
+def test_after_a_timeout_without_raise_the_force_fades_in_from_zero():
+    """Re-acquired after the lost timeout (raise_on_lost False): φ_r = 0, so the first tracking tick applies no
+    visual force (only the brake), and the lost flag is False again (a bool)."""
+    opts = IBVSPIDOptions(invalid_policy="hold", lost_timeout_s=0.02, raise_on_lost=False, reacquire_frames=1)
+    ctrl, robot, cam = make(options=opts)
+    simulate(ctrl, robot, cam, T=0.060, invalid=lambda k: 10 <= k < 59)
+    assert ctrl.tracking and ctrl.lost is False
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    assert log["ux_N"] == 0.0 and log["uy_N"] == 0.0 and log["tracking"] == 1.0
