@@ -398,8 +398,9 @@ class IBVSPID:
                 if saturates(tau, self._tau_max):
                     self._I = I_prev
             self._u_last = (ux, uy)
+            # meas_valid = 1: tracking implies that the last frame was valid (an invalid one ends tracking)
             self._log = (ref[0], ref[1], Y1, Y2, vt[0], vt[1], self._I[0], self._I[1], ux, uy, smin,
-                         float(damped), 0.0 if self._invalid_since is not None else 1.0, 1.0)
+                         float(damped), 1.0, 1.0)
             return np.array(tau)
         return np.array(self._blind_step(t_s, ref, rows, q, qd), dtype=float)
 

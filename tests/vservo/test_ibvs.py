@@ -730,3 +730,43 @@ def test_after_a_timeout_without_raise_the_force_fades_in_from_zero():
     assert ctrl.tracking and ctrl.lost is False
     log = dict(zip(ctrl.log_columns, ctrl.log_values()))
     assert log["ux_N"] == 0.0 and log["uy_N"] == 0.0 and log["tracking"] == 1.0
+
+
+def test_the_fade_in_ticks_use_the_damping_threshold():
+    eps = 2.0 * np.linalg.svd(S3, compute_uv=False)[-1]    # above σ_min(S): every map is damped
+    opts = IBVSPIDOptions(invalid_policy="hold", decay_tau_s=0.01, lost_timeout_s=1.0, damping_threshold=eps)
+    ctrl, robot, cam = make(options=opts)
+    simulate(ctrl, robot, cam, T=0.123, invalid=lambda k: 100 <= k < 120)   # fading back in from 0.122 s
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    assert ctrl.tracking and log["damped"] == 1.0
+
+
+def test_limits_without_anti_windup_do_not_freeze_the_integral():
+    # tau_max_Nm given but anti_windup off: the integral keeps integrating while the torques exceed the limits
+    gains = IBVSPIDGains(k3=5.73e-6)
+    ctrl, robot, cam = make(gains=gains, options=IBVSPIDOptions(tau_max_Nm=(1e-3, 1e-3, 1e-3)))
+    simulate(ctrl, robot, cam, T=0.05, x0=(0.01, 0.01))
+    assert np.all(ctrl.integral != 0.0)
+
+
+def test_after_the_fade_in_the_force_is_the_law_itself():
+    """Once φ > 1 − 1e-9 the fade-in ends: the force is the law's sum itself, to the bit (not φ times it with a φ
+    that stays below 1 by less than 1e-9 for many more ticks)."""
+    opts = IBVSPIDOptions(invalid_policy="hold", decay_tau_s=0.01, lost_timeout_s=1.0)
+    ctrl, robot, cam = make(options=opts)
+    simulate(ctrl, robot, cam, T=0.400, invalid=lambda k: 100 <= k < 120)   # fading in from 0.122 s
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    g = ctrl.gains
+    a2 = g.a * g.a
+    g1, g2, g3 = g.k1 * a2, g.k2 * a2, g.k3 * a2
+    assert log["ux_N"] == g1 * log["Y1_px"] + g2 * log["vt1"] + g3 * log["intY1_px_s"]
+    assert log["uy_N"] == g1 * log["Y2_px"] + g2 * log["vt2"] + g3 * log["intY2_px_s"]
+
+
+def test_tracking_log_has_the_reference_and_a_valid_measurement():
+    ctrl, robot, cam = make(target=(0.004, -0.006))
+    simulate(ctrl, robot, cam, T=0.01)
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    ref = cam.to_image(np.array([0.004, -0.006]))
+    assert ref[0] != ref[1] and (log["u_ref_px"], log["v_ref_px"]) == (ref[0], ref[1])
+    assert log["meas_valid"] == 1.0 and log["tracking"] == 1.0
