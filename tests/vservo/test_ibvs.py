@@ -770,3 +770,14 @@ def test_tracking_log_has_the_reference_and_a_valid_measurement():
     ref = cam.to_image(np.array([0.004, -0.006]))
     assert ref[0] != ref[1] and (log["u_ref_px"], log["v_ref_px"]) == (ref[0], ref[1])
     assert log["meas_valid"] == 1.0 and log["tracking"] == 1.0
+
+
+def test_blind_torques_are_float64_for_float32_joint_rates():
+    # the brake −D q̇ with float32 rates gives numpy float32 terms; the torques come back as float64
+    ctrl, robot, cam = make(options=IBVSPIDOptions(invalid_policy="brake", lost_timeout_s=1.0))
+    ctrl.measure(0.0, Measurement(0.0, cam.to_image(np.array([0.003, 0.0])), True))
+    ctrl.step(0.0, np.zeros(3), np.zeros(3))
+    ctrl.measure(1e-3, Measurement(1e-3, np.full(2, np.nan), False, "occluded"))
+    tau = ctrl.step(1e-3, np.zeros(3), np.array([0.5, -0.25, 0.125], dtype=np.float32))
+    assert tau.dtype == np.float64
+    np.testing.assert_allclose(tau, -0.2 * np.array([0.5, -0.25, 0.125]), rtol=1e-7)
