@@ -281,6 +281,7 @@ def test_intermittent_valid_frames_do_not_reset_the_lost_clock(every):
     inval = lambda k: k >= 100 and k % every != 0
     ctrl, steps, exc, _, _ = _blind_run(invalid=inval)
     assert isinstance(exc, TrackingLost) and "lost_timeout_s = 0.1" in str(exc)
+    assert ctrl.tracking is False   # a bool
     last_valid = (min(k for k in range(100, 200) if inval(k)) - 1) * 1e-3
     assert steps[-1] == pytest.approx(last_valid + 0.1, abs=1e-12)   # exactly 0.1 s is not yet past it
     assert ctrl.lost and not ctrl.tracking
@@ -727,7 +728,7 @@ def test_after_a_timeout_without_raise_the_force_fades_in_from_zero():
     opts = IBVSPIDOptions(invalid_policy="hold", lost_timeout_s=0.02, raise_on_lost=False, reacquire_frames=1)
     ctrl, robot, cam = make(options=opts)
     simulate(ctrl, robot, cam, T=0.060, invalid=lambda k: 10 <= k < 59)
-    assert ctrl.tracking and ctrl.lost is False
+    assert ctrl.tracking and ctrl.lost is False and ctrl.lost_reason == ""
     log = dict(zip(ctrl.log_columns, ctrl.log_values()))
     assert log["ux_N"] == 0.0 and log["uy_N"] == 0.0 and log["tracking"] == 1.0
 
