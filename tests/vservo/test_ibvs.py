@@ -782,3 +782,32 @@ def test_blind_torques_are_float64_for_float32_joint_rates():
     tau = ctrl.step(1e-3, np.zeros(3), np.array([0.5, -0.25, 0.125], dtype=np.float32))
     assert tau.dtype == np.float64
     np.testing.assert_allclose(tau, -0.2 * np.array([0.5, -0.25, 0.125]), rtol=1e-7)
+
+
+def test_before_the_first_frame_the_log_has_zero_filter_output():
+    ctrl, robot, cam = make()
+    ctrl.step(0.0, np.zeros(3), np.zeros(3))
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    assert (log["vt1"], log["vt2"], log["ux_N"], log["uy_N"]) == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_a_gap_before_the_first_tick_fades_a_zero_force():
+    # a valid then an invalid frame before any control tick: the force of the gap is the initial zero force
+    ctrl, robot, cam = make(options=IBVSPIDOptions(invalid_policy="decay", lost_timeout_s=1.0))
+    ctrl.measure(0.0, Measurement(0.0, cam.to_image(np.array([0.003, 0.0])), True))
+    ctrl.measure(0.0, Measurement(0.0, np.full(2, np.nan), False, "occluded"))
+    np.testing.assert_array_equal(ctrl.step(0.0, np.zeros(3), np.zeros(3)), 0.0)
+
+
+def test_reacquisition_after_blind_from_the_start_fades_in_from_the_blind_weight():
+    """Blind from the first frame (t_b = 0), re-acquired with the third valid frame at t_r: φ_r = e^{−t_r/τ_d}
+    (a weight that starts at 1), so the first tracking tick applies φ_r times the law."""
+    opts = IBVSPIDOptions(invalid_policy="hold", decay_tau_s=0.01, lost_timeout_s=1.0, reacquire_frames=3)
+    ctrl, robot, cam = make(options=opts)
+    simulate(ctrl, robot, cam, T=0.013, invalid=lambda k: k < 10)      # frames 10, 11, 12 valid: t_r = 0.012
+    assert ctrl.tracking
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    g = ctrl.gains
+    a2 = g.a ** 2
+    law = g.k1 * a2 * np.array([log["Y1_px"], log["Y2_px"]]) + g.k2 * a2 * np.array([log["vt1"], log["vt2"]])
+    np.testing.assert_allclose([log["ux_N"], log["uy_N"]], math.exp(-0.012 / 0.01) * law, rtol=1e-9)
