@@ -811,3 +811,14 @@ def test_reacquisition_after_blind_from_the_start_fades_in_from_the_blind_weight
     a2 = g.a ** 2
     law = g.k1 * a2 * np.array([log["Y1_px"], log["Y2_px"]]) + g.k2 * a2 * np.array([log["vt1"], log["vt2"]])
     np.testing.assert_allclose([log["ux_N"], log["uy_N"]], math.exp(-0.012 / 0.01) * law, rtol=1e-9)
+
+
+def test_decay_while_reacquiring_blind_from_the_start_applies_no_force():
+    # never tracked, so there is no force of a gap to fade: zero force (only the brake) until re-acquired
+    opts = IBVSPIDOptions(invalid_policy="decay", lost_timeout_s=1.0, reacquire_frames=3)
+    ctrl, robot, cam = make(options=opts)
+    X = cam.to_image(np.array([0.003, 0.0]))
+    ctrl.measure(0.0, Measurement(0.0, np.full(2, np.nan), False, "no blob"))
+    ctrl.measure(1e-3, Measurement(1e-3, X, True))
+    np.testing.assert_array_equal(ctrl.step(1e-3, np.zeros(3), np.zeros(3)), 0.0)
+    assert not ctrl.tracking
