@@ -786,6 +786,7 @@ def test_blind_torques_are_float64_for_float32_joint_rates():
 
 def test_before_the_first_frame_the_log_has_zero_filter_output():
     ctrl, robot, cam = make()
+    assert ctrl.lost is False and ctrl.tracking is False   # flags are bools from the start
     ctrl.step(0.0, np.zeros(3), np.zeros(3))
     log = dict(zip(ctrl.log_columns, ctrl.log_values()))
     assert (log["vt1"], log["vt2"], log["ux_N"], log["uy_N"]) == (0.0, 0.0, 0.0, 0.0)
