@@ -398,8 +398,9 @@ class IBVSPID:
                 if saturates(tau, self._tau_max):
                     self._I = I_prev
             self._u_last = (ux, uy)
+            # meas_valid = 1: tracking implies that the last frame was valid (an invalid one ends tracking)
             self._log = (ref[0], ref[1], Y1, Y2, vt[0], vt[1], self._I[0], self._I[1], ux, uy, smin,
-                         float(damped), 0.0 if self._invalid_since is not None else 1.0, 1.0)
+                         float(damped), 1.0, 1.0)
             return np.array(tau)
         return np.array(self._blind_step(t_s, ref, rows, q, qd), dtype=float)
 
@@ -463,8 +464,7 @@ class IBVSPID:
                 return 1.0
             t_r, phi_r = self._fade_in
             return 1.0 - (1.0 - phi_r) * math.exp(-(t_s - t_r) / tau)
-        if self._blind_t is None:
-            return 1.0
+        # blind: _blind_t is set, since a law with a feature (_X) is not tracking only after an invalid frame
         return self._phi_out * math.exp(-(t_s - self._blind_t) / tau)
 
     # ------------------------------------------------------------------ helpers

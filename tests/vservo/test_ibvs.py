@@ -281,6 +281,7 @@ def test_intermittent_valid_frames_do_not_reset_the_lost_clock(every):
     inval = lambda k: k >= 100 and k % every != 0
     ctrl, steps, exc, _, _ = _blind_run(invalid=inval)
     assert isinstance(exc, TrackingLost) and "lost_timeout_s = 0.1" in str(exc)
+    assert ctrl.tracking is False   # a bool
     last_valid = (min(k for k in range(100, 200) if inval(k)) - 1) * 1e-3
     assert steps[-1] == pytest.approx(last_valid + 0.1, abs=1e-12)   # exactly 0.1 s is not yet past it
     assert ctrl.lost and not ctrl.tracking
@@ -433,3 +434,392 @@ def test_force_fades_back_in_after_reacquisition():
     phi = 1.0 - (1.0 - phi_r) * math.exp(-(0.122 - 0.122) / 0.01)
     np.testing.assert_allclose([log["ux_N"], log["uy_N"]], phi * law, rtol=1e-9)
     assert log["tracking"] == 1.0
+
+
+# --- gaps found by mutation testing (docs/development.md, "Mutation testing") ---
+
+@pytest.mark.parametrize("name", ["a", "k1", "k2", "k3"])
+def test_bad_gain_is_refused_under_its_own_key(name):
+    with pytest.raises(ParameterError) as info:
+        IBVSPIDGains(**{name: -1.0})
+    assert info.value.key == name and str(info.value).startswith(f"{name} = -1.0 is not allowed")
+
+
+@pytest.mark.parametrize("kw,key", [
+    ({"discretization": "euler"}, "discretization"),
+    ({"invalid_policy": "coast"}, "invalid_policy"),
+    ({"decay_tau_s": 0.0}, "decay_tau_s"),
+    ({"lost_timeout_s": 0.0}, "lost_timeout_s"),
+    ({"reacquire_frames": 0}, "reacquire_frames"),
+    ({"reacquire_frames": 1001}, "reacquire_frames"),
+    ({"brake_damping_Nms_per_rad": -1.0}, "brake_damping_Nms_per_rad"),
+    ({"damping_threshold": -1.0}, "damping_threshold"),
+    ({"tau_max_Nm": (1.0, 0.0, 1.0)}, "tau_max_Nm[1]"),
+    ({"tau_max_Nm": (-1.0,)}, "tau_max_Nm[0]"),
+])
+def test_bad_option_is_refused_under_its_own_key(kw, key):
+    with pytest.raises(ParameterError) as info:
+        IBVSPIDOptions(**kw)
+    assert info.value.key == key and str(info.value).startswith(f"{key} = ")
+
+
+def test_option_limits_that_are_allowed_and_the_anti_windup_message():
+    o = IBVSPIDOptions(reacquire_frames=1000, brake_damping_Nms_per_rad=0.0, damping_threshold=0.0,
+                       anti_windup=True, tau_max_Nm=(1.0, 2.0))
+    assert o.reacquire_frames == 1000 and o.tau_max_Nm == (1.0, 2.0)
+    assert IBVSPIDOptions(reacquire_frames=1).reacquire_frames == 1
+    with pytest.raises(ParameterError) as info:
+        IBVSPIDOptions(anti_windup=True)
+    assert str(info.value) == "anti_windup = True is not allowed without tau_max_Nm (the torque limits)"
+
+
+def test_constructor_refusals_in_full():
+    cam = PlanarCamera(h_px_per_m=1800.0, handedness=-1)
+    ref = ConstantReference((0, 0))
+    with pytest.raises(ParameterError) as info:
+        IBVSPID((150.0, 1e-6, 1e-8, 0.0), PointMassRobot(), cam, ref)
+    assert str(info.value) == "gains = (150.0, 1e-06, 1e-08, 0.0) is not allowed: expected IBVSPIDGains"
+    with pytest.raises(ParameterError) as info:
+        IBVSPID(IBVSPIDGains(), PointMassRobot(), "camera", ref)
+    assert str(info.value) == "camera_estimate = 'camera' is not allowed: expected PlanarCamera"
+    for kw, key in (({"control_dt_s": 0.0}, "control_dt_s"), ({"frame_period_s": -1e-3}, "frame_period_s")):
+        with pytest.raises(ParameterError) as info:
+            IBVSPID(IBVSPIDGains(), PointMassRobot(), cam, ref, **kw)
+        assert info.value.key == key
+    with pytest.raises(ParameterError) as info:
+        IBVSPID(IBVSPIDGains(), PointMassRobot(), cam, ref,
+                options=IBVSPIDOptions(anti_windup=True, tau_max_Nm=(1.0, 1.0)))
+    assert str(info.value) == "tau_max_Nm has 2 entries: expected n_active = 3"
+    # one limit per joint is accepted; the frame period defaults to the control period (the filter's dt)
+    ctrl = IBVSPID(IBVSPIDGains(), PointMassRobot(), cam, ref, control_dt_s=2e-3,
+                   options=IBVSPIDOptions(anti_windup=True, tau_max_Nm=(1.0, 1.0, 1.0)))
+    assert ctrl.frame_period_s == 2e-3 and ctrl.filter.dt == 2e-3
+
+    # a model that does not say how many joints it drives (n_active None or absent): the limits are not counted
+    robot = PointMassRobot()
+    robot.n_active = None
+    IBVSPID(IBVSPIDGains(), robot, cam, ref, options=IBVSPIDOptions(anti_windup=True, tau_max_Nm=(1.0, 1.0)))
+
+    class Bare:
+        actuation_rows = PointMassRobot().actuation_rows
+    ctrl = IBVSPID(IBVSPIDGains(), Bare(), cam, ref, options=IBVSPIDOptions(anti_windup=True, tau_max_Nm=(1.0, 1.0)))
+    assert ctrl.filter.method == "zoh_mean"
+    # the lead filter uses the options' discretisation
+    zoh = IBVSPID(IBVSPIDGains(), Bare(), cam, ref, options=IBVSPIDOptions(discretization="zoh"))
+    assert zoh.filter.method == "zoh"
+    assert IBVSPID(IBVSPIDGains(), PointMassRobot(), cam, ref, frame_period_s=5e-3).filter.dt == 5e-3
+
+
+def test_handedness_refusal_message_in_full():
+    from vservo.ibvs import check_handedness, same_handedness
+    cam = PlanarCamera(h_px_per_m=1800.0, handedness=-1)
+    est = PlanarCamera(h_px_per_m=1800.0, handedness=1)
+    assert same_handedness(cam, cam) and not same_handedness(est, cam)
+    check_handedness(cam, cam)   # the same handedness: nothing raised
+    tail = ("camera estimate handedness = 1 differs from the camera's -1: with a mirrored R̂ the IBVS loop "
+            "diverges for every rotation estimate (the image handedness F enters R̂ = R(θ̂)F̂); give the "
+            "controller an estimate with the camera's handedness")
+    with pytest.raises(ConfigurationRefused) as info:
+        check_handedness(est, cam)
+    assert str(info.value) == tail
+    with pytest.raises(ConfigurationRefused) as info:
+        check_handedness(est, cam, key="camera.handedness_error = true", certificate="cert")
+    assert str(info.value) == "camera.handedness_error = true: " + tail
+    assert info.value.certificate == "cert"
+
+
+def test_lost_too_long_allows_1e_9_s_of_round_off():
+    from vservo.ibvs import lost_too_long
+    assert not lost_too_long(0.6, 0.1, 0.5)                 # exactly the timeout: not past it
+    assert not lost_too_long(0.5 + 1e-9, 0.0, 0.5)          # exactly the timeout and the allowance: not yet
+    assert not lost_too_long(0.6 + 0.9e-9, 0.1, 0.5)        # within the allowance
+    assert lost_too_long(0.6 + 1.1e-9, 0.1, 0.5)
+    assert lost_too_long(0.7, 0.1, 0.5) and not lost_too_long(0.5, 0.1, 0.5)
+
+
+def test_lost_reason_in_full():
+    opts = IBVSPIDOptions(lost_timeout_s=0.05, raise_on_lost=False, reacquire_frames=4)
+    ctrl, robot, cam = make(options=opts)
+    simulate(ctrl, robot, cam, T=0.2, invalid=lambda k: k >= 100)
+    assert ctrl.lost   # the reason is updated on every tick: at t = 0.199 s, 0.100 s after the last valid frame
+    assert ctrl.lost_reason == ("tracking not re-established for 0.100 s (lost_timeout_s = 0.05 s, "
+                                "reacquire_frames = 4)")
+
+
+def test_force_and_brake_fade_over_the_ticks_after_reacquisition():
+    """After re-acquisition at t_r the weight φ(t) = 1 − (1 − φ_r) e^{−(t−t_r)/τ_d} grows tick by tick: the force
+    is φ·u_law and the brake (1 − φ)·D·q̇ fades out (checked on the ticks after t_r, where e^{…} ≠ 1)."""
+    from vservo.torque_map import torque_map
+    tau_d = 0.01
+    opts = IBVSPIDOptions(invalid_policy="hold", decay_tau_s=tau_d, lost_timeout_s=1.0)
+    ctrl, robot, cam = make(options=opts)
+    xs, _ = simulate(ctrl, robot, cam, T=0.123, invalid=lambda k: 100 <= k < 120)   # re-acquired at 0.122 s
+    assert ctrl.tracking
+    phi_r = math.exp(-(0.122 - 0.100) / tau_d)
+    g, D = ctrl.gains, opts.brake_damping_Nms_per_rad
+    qd = np.array([0.3, -0.2, 0.1])
+    for k in range(123, 140):
+        t = k * 1e-3
+        ctrl.measure(t, Measurement(t, cam.to_image(xs[-1]), True))
+        tau = ctrl.step(t, np.zeros(3), qd)
+        log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+        a2 = g.a ** 2
+        law = g.k1 * a2 * np.array([log["Y1_px"], log["Y2_px"]]) + g.k2 * a2 * np.array([log["vt1"], log["vt2"]])
+        phi = 1.0 - (1.0 - phi_r) * math.exp(-(t - 0.122) / tau_d)
+        np.testing.assert_allclose([log["ux_N"], log["uy_N"]], phi * law, rtol=1e-9)
+        np.testing.assert_allclose(tau, torque_map(robot.S, phi * law) - (1.0 - phi) * D * qd, rtol=1e-9, atol=1e-15)
+
+
+def test_gains_are_stored_as_the_checked_floats():
+    # integers and numpy scalars are stored as Python floats (the checkers' return values), k3 = 0 included
+    g = IBVSPIDGains(a=150, k1=np.float32(0.5), k2=2, k3=0)
+    assert [type(v) for v in (g.a, g.k1, g.k2, g.k3)] == [float] * 4
+    assert (g.a, g.k1, g.k2, g.k3) == (150.0, 0.5, 2.0, 0.0)
+
+
+class _MovingRef:
+    """An image reference that moves 2 px per tick along u (so hold, which recomputes the law with the held
+    feature, and decay, which fades the force of the gap, give different forces while blind)."""
+
+    def reset(self):
+        pass
+
+    def xy(self, t_s):
+        return (64.0 + 2000.0 * t_s, 60.0 - 500.0 * t_s)
+
+
+class _SlopedGravity(PointMassRobot):
+    """Joint 'gravity' torques that depend on the joint angles: g + 10 q."""
+
+    def gravity_floats(self, q):
+        return (self.g + 10.0 * np.asarray(q)).tolist()
+
+
+def _blind_law(policy, k3=5.73e-6, damping_threshold=0.0, g=None):
+    """10 valid frames (ticks 0–9), then invalid frames from tick 10: the log and torques of ticks 10–19."""
+    robot = PointMassRobot(g=g) if g is None else _SlopedGravity(g=g)
+    cam = PlanarCamera(h_px_per_m=1000.0, theta_rad=0.3, handedness=1, c_px=(64.0, 64.0))
+    opts = IBVSPIDOptions(invalid_policy=policy, decay_tau_s=0.004, lost_timeout_s=1.0,
+                          damping_threshold=damping_threshold, gravity_compensation=g is not None)
+    ctrl = IBVSPID(IBVSPIDGains(k3=k3), robot, cam, _MovingRef(), frame_period_s=1e-3, options=opts)
+    ctrl.reset()
+    qd = np.array([0.3, -0.2, 0.1])
+    out = []
+    for k in range(20):
+        t = k * 1e-3
+        valid = k < 10
+        uv = np.array([60.0 + 0.3 * k, 62.0 - 0.1 * k]) if valid else np.full(2, np.nan)
+        ctrl.measure(t, Measurement(t, uv, valid, "" if valid else "occluded"))
+        tau = ctrl.step(t, np.zeros(3), qd)
+        out.append((t, dict(zip(ctrl.log_columns, ctrl.log_values())), tau))
+    return ctrl, robot, qd, out
+
+
+@pytest.mark.parametrize("policy", ["hold", "decay"])
+def test_blind_force_of_hold_and_decay_by_hand(policy):
+    """While blind from t_b = 10 ms: decay fades the force of the gap, u = e^{−(t−t_b)/τ_d} u_gap (both axes);
+    hold fades the law recomputed with the held feature, filter output and frozen integral,
+    u = e^{−(t−t_b)/τ_d} (g1 Y + g2 ϑ + g3 I), Y from the moving reference.  The torque is the map of u
+    less the brake D q̇."""
+    from vservo.torque_map import torque_map
+    ctrl, robot, qd, out = _blind_law(policy)
+    g = ctrl.gains
+    a2 = g.a * g.a
+    _, last, _ = out[9]
+    u_gap = np.array([last["ux_N"], last["uy_N"]])
+    I = np.array([last["intY1_px_s"], last["intY2_px_s"]])
+    assert np.all(np.abs(I) > 0) and I[0] != I[1]          # the integral term matters on both axes
+    vt = np.array([last["vt1"], last["vt2"]])
+    X = np.array([60.0 + 2.7, 62.0 - 0.9])                 # the held feature (frame 9)
+    Rh = ctrl.camera_estimate.R_hat
+    for t, log, tau in out[10:]:
+        f = math.exp(-(t - 0.010) / 0.004)
+        if policy == "decay":
+            u = f * u_gap
+        else:
+            Y = Rh.T @ (np.array(_MovingRef().xy(t)) - X)
+            u = f * (g.k1 * a2 * Y + g.k2 * a2 * vt + g.k3 * a2 * I)
+            np.testing.assert_allclose([log["Y1_px"], log["Y2_px"]], Y, rtol=1e-12)
+        np.testing.assert_allclose([log["ux_N"], log["uy_N"]], u, rtol=1e-9)
+        np.testing.assert_allclose(tau, torque_map(robot.S, u) - ctrl.options.brake_damping_Nms_per_rad * qd,
+                                   rtol=1e-9, atol=1e-15)
+        np.testing.assert_array_equal([log["intY1_px_s"], log["intY2_px_s"]], I)   # frozen while blind
+        assert log["tracking"] == 0.0 and log["meas_valid"] == 0.0
+        assert (log["u_ref_px"], log["v_ref_px"]) == _MovingRef().xy(t)
+
+
+def test_blind_log_while_reacquiring_and_a_gap_right_after_reacquisition():
+    """Valid frames while blind (fewer than reacquire_frames) are logged as valid measurements, not tracking;
+    a frame lost again right after re-acquisition, before any tracking tick, fades the last blind force."""
+    ctrl, robot, cam = make(options=IBVSPIDOptions(invalid_policy="decay", decay_tau_s=0.01, lost_timeout_s=1.0,
+                                                   reacquire_frames=3))
+    X = cam.to_image(np.array([0.003, -0.002]))
+    bad = Measurement(0.0, np.full(2, np.nan), False, "occluded")
+    for k in range(15):
+        t = k * 1e-3
+        ctrl.measure(t, Measurement(t, X, True) if k < 5 or k >= 13 else bad)
+        ctrl.step(t, np.zeros(3), np.zeros(3))
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    assert not ctrl.tracking and log["meas_valid"] == 1.0 and log["tracking"] == 0.0   # 2 of 3 frames
+    u_blind = np.array([log["ux_N"], log["uy_N"]])
+    assert np.all(u_blind != 0.0)
+    t = 0.015
+    ctrl.measure(t, Measurement(t, X, True))      # the third: re-acquired ...
+    assert ctrl.tracking
+    ctrl.measure(t, bad)                          # ... and lost again before the next tick
+    ctrl.step(t, np.zeros(3), np.zeros(3))
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    np.testing.assert_allclose([log["ux_N"], log["uy_N"]], u_blind, rtol=1e-12)   # e^0 × the last force
+
+
+def test_blind_torque_map_uses_the_damping_threshold():
+    eps = 2.0 * np.linalg.svd(S3, compute_uv=False)[-1]    # above σ_min(S): damped, blind or not
+    _, _, _, out = _blind_law("hold", damping_threshold=eps)
+    assert all(log["damped"] == 1.0 for _, log, _ in out)
+
+
+@pytest.mark.parametrize("policy", ["hold", "decay", "brake", "stop"])
+def test_gravity_compensation_while_blind_and_before_the_first_frame(policy):
+    """Gravity is compensated while blind except under stop (zero torque), and before the first frame for
+    every policy (the robot is held at rest)."""
+    from vservo.torque_map import torque_map
+    grav = np.array([0.1, -0.2, 0.05])
+    ctrl, robot, qd, out = _blind_law(policy, g=grav)
+    for _t, log, tau in out[10:]:
+        if policy == "stop":
+            np.testing.assert_array_equal(tau, 0.0)
+        else:
+            u = np.array([log["ux_N"], log["uy_N"]])
+            np.testing.assert_allclose(tau, torque_map(robot.S, u) - 0.2 * qd + grav, rtol=1e-9, atol=1e-15)
+    # the gravity torques are those at the joint angles of the tick
+    q = np.array([0.01, 0.02, -0.03])
+    tau = ctrl.step(0.020, q, qd)
+    if policy != "stop":
+        u = ctrl.log_values()[8:10]
+        np.testing.assert_allclose(tau, torque_map(robot.S, u) - 0.2 * qd + grav + 10.0 * q, rtol=1e-9, atol=1e-15)
+    fresh = IBVSPID(IBVSPIDGains(), robot, ctrl.camera_estimate, _MovingRef(),
+                    options=IBVSPIDOptions(invalid_policy=policy, gravity_compensation=True))
+    fresh.reset()
+    np.testing.assert_array_equal(fresh.step(0.0, np.zeros(3), qd), grav)      # no frame yet: gravity only
+    log = dict(zip(fresh.log_columns, fresh.log_values()))
+    assert math.isnan(log["Y1_px"]) and math.isnan(log["Y2_px"]) and log["meas_valid"] == 0.0
+
+
+def test_a_frame_with_one_nan_coordinate_is_invalid():
+    ctrl, robot, cam = make()
+    ctrl.measure(0.0, Measurement(0.0, np.array([np.nan, 64.0]), True))
+    assert not ctrl.tracking and ctrl.n_invalid == 1
+    ctrl.measure(0.0, Measurement(0.0, np.array([64.0, np.inf]), True))
+    assert not ctrl.tracking and ctrl.n_invalid == 2
+
+
+def test_blind_from_the_start_needs_n_valid_frames_like_a_gap():
+    ctrl, robot, cam = make(options=IBVSPIDOptions(reacquire_frames=3, lost_timeout_s=1.0))
+    X = cam.to_image(np.array([0.003, -0.002]))
+    ctrl.measure(0.0, Measurement(0.0, np.full(2, np.nan), False, "no blob"))   # invalid before any valid one
+    for k, tracking in ((1, False), (2, False), (3, True)):
+        ctrl.measure(k * 1e-3, Measurement(k * 1e-3, X, True))
+        assert ctrl.tracking == tracking
+
+
+def test_after_a_timeout_without_raise_the_force_fades_in_from_zero():
+    """Re-acquired after the lost timeout (raise_on_lost False): φ_r = 0, so the first tracking tick applies no
+    visual force (only the brake), and the lost flag is False again (a bool)."""
+    opts = IBVSPIDOptions(invalid_policy="hold", lost_timeout_s=0.02, raise_on_lost=False, reacquire_frames=1)
+    ctrl, robot, cam = make(options=opts)
+    simulate(ctrl, robot, cam, T=0.060, invalid=lambda k: 10 <= k < 59)
+    assert ctrl.tracking and ctrl.lost is False and ctrl.lost_reason == ""
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    assert log["ux_N"] == 0.0 and log["uy_N"] == 0.0 and log["tracking"] == 1.0
+
+
+def test_the_fade_in_ticks_use_the_damping_threshold():
+    eps = 2.0 * np.linalg.svd(S3, compute_uv=False)[-1]    # above σ_min(S): every map is damped
+    opts = IBVSPIDOptions(invalid_policy="hold", decay_tau_s=0.01, lost_timeout_s=1.0, damping_threshold=eps)
+    ctrl, robot, cam = make(options=opts)
+    simulate(ctrl, robot, cam, T=0.123, invalid=lambda k: 100 <= k < 120)   # fading back in from 0.122 s
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    assert ctrl.tracking and log["damped"] == 1.0
+
+
+def test_limits_without_anti_windup_do_not_freeze_the_integral():
+    # tau_max_Nm given but anti_windup off: the integral keeps integrating while the torques exceed the limits
+    gains = IBVSPIDGains(k3=5.73e-6)
+    ctrl, robot, cam = make(gains=gains, options=IBVSPIDOptions(tau_max_Nm=(1e-3, 1e-3, 1e-3)))
+    simulate(ctrl, robot, cam, T=0.05, x0=(0.01, 0.01))
+    assert np.all(ctrl.integral != 0.0)
+
+
+def test_after_the_fade_in_the_force_is_the_law_itself():
+    """Once φ > 1 − 1e-9 the fade-in ends: the force is the law's sum itself, to the bit (not φ times it with a φ
+    that stays below 1 by less than 1e-9 for many more ticks)."""
+    opts = IBVSPIDOptions(invalid_policy="hold", decay_tau_s=0.01, lost_timeout_s=1.0)
+    ctrl, robot, cam = make(options=opts)
+    simulate(ctrl, robot, cam, T=0.400, invalid=lambda k: 100 <= k < 120)   # fading in from 0.122 s
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    g = ctrl.gains
+    a2 = g.a * g.a
+    g1, g2, g3 = g.k1 * a2, g.k2 * a2, g.k3 * a2
+    assert log["ux_N"] == g1 * log["Y1_px"] + g2 * log["vt1"] + g3 * log["intY1_px_s"]
+    assert log["uy_N"] == g1 * log["Y2_px"] + g2 * log["vt2"] + g3 * log["intY2_px_s"]
+
+
+def test_tracking_log_has_the_reference_and_a_valid_measurement():
+    ctrl, robot, cam = make(target=(0.004, -0.006))
+    simulate(ctrl, robot, cam, T=0.01)
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    ref = cam.to_image(np.array([0.004, -0.006]))
+    assert ref[0] != ref[1] and (log["u_ref_px"], log["v_ref_px"]) == (ref[0], ref[1])
+    assert log["meas_valid"] == 1.0 and log["tracking"] == 1.0
+
+
+def test_blind_torques_are_float64_for_float32_joint_rates():
+    # the brake −D q̇ with float32 rates gives numpy float32 terms; the torques come back as float64
+    ctrl, robot, cam = make(options=IBVSPIDOptions(invalid_policy="brake", lost_timeout_s=1.0))
+    ctrl.measure(0.0, Measurement(0.0, cam.to_image(np.array([0.003, 0.0])), True))
+    ctrl.step(0.0, np.zeros(3), np.zeros(3))
+    ctrl.measure(1e-3, Measurement(1e-3, np.full(2, np.nan), False, "occluded"))
+    tau = ctrl.step(1e-3, np.zeros(3), np.array([0.5, -0.25, 0.125], dtype=np.float32))
+    assert tau.dtype == np.float64
+    np.testing.assert_allclose(tau, -0.2 * np.array([0.5, -0.25, 0.125]), rtol=1e-7)
+
+
+def test_before_the_first_frame_the_log_has_zero_filter_output():
+    ctrl, robot, cam = make()
+    assert ctrl.lost is False and ctrl.tracking is False   # flags are bools from the start
+    ctrl.step(0.0, np.zeros(3), np.zeros(3))
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    assert (log["vt1"], log["vt2"], log["ux_N"], log["uy_N"]) == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_a_gap_before_the_first_tick_fades_a_zero_force():
+    # a valid then an invalid frame before any control tick: the force of the gap is the initial zero force
+    ctrl, robot, cam = make(options=IBVSPIDOptions(invalid_policy="decay", lost_timeout_s=1.0))
+    ctrl.measure(0.0, Measurement(0.0, cam.to_image(np.array([0.003, 0.0])), True))
+    ctrl.measure(0.0, Measurement(0.0, np.full(2, np.nan), False, "occluded"))
+    np.testing.assert_array_equal(ctrl.step(0.0, np.zeros(3), np.zeros(3)), 0.0)
+
+
+def test_reacquisition_after_blind_from_the_start_fades_in_from_the_blind_weight():
+    """Blind from the first frame (t_b = 0), re-acquired with the third valid frame at t_r: φ_r = e^{−t_r/τ_d}
+    (a weight that starts at 1), so the first tracking tick applies φ_r times the law."""
+    opts = IBVSPIDOptions(invalid_policy="hold", decay_tau_s=0.01, lost_timeout_s=1.0, reacquire_frames=3)
+    ctrl, robot, cam = make(options=opts)
+    simulate(ctrl, robot, cam, T=0.013, invalid=lambda k: k < 10)      # frames 10, 11, 12 valid: t_r = 0.012
+    assert ctrl.tracking
+    log = dict(zip(ctrl.log_columns, ctrl.log_values()))
+    g = ctrl.gains
+    a2 = g.a ** 2
+    law = g.k1 * a2 * np.array([log["Y1_px"], log["Y2_px"]]) + g.k2 * a2 * np.array([log["vt1"], log["vt2"]])
+    np.testing.assert_allclose([log["ux_N"], log["uy_N"]], math.exp(-0.012 / 0.01) * law, rtol=1e-9)
+
+
+def test_decay_while_reacquiring_blind_from_the_start_applies_no_force():
+    # never tracked, so there is no force of a gap to fade: zero force (only the brake) until re-acquired
+    opts = IBVSPIDOptions(invalid_policy="decay", lost_timeout_s=1.0, reacquire_frames=3)
+    ctrl, robot, cam = make(options=opts)
+    X = cam.to_image(np.array([0.003, 0.0]))
+    ctrl.measure(0.0, Measurement(0.0, np.full(2, np.nan), False, "no blob"))
+    ctrl.measure(1e-3, Measurement(1e-3, X, True))
+    np.testing.assert_array_equal(ctrl.step(1e-3, np.zeros(3), np.zeros(3)), 0.0)
+    assert not ctrl.tracking
