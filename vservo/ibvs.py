@@ -401,7 +401,7 @@ class IBVSPID:
             # meas_valid = 1: tracking implies that the last frame was valid (an invalid one ends tracking)
             self._log = (ref[0], ref[1], Y1, Y2, vt[0], vt[1], self._I[0], self._I[1], ux, uy, smin,
                          float(damped), 1.0, 1.0)
-            return np.array(tau)
+            return np.array(tau, dtype=float)   # float64 also for float32 rates (the fade-in's −D q̇ terms)
         return np.array(self._blind_step(t_s, ref, rows, q, qd), dtype=float)
 
     def log_values(self) -> tuple[float, ...]:

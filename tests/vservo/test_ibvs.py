@@ -784,6 +784,25 @@ def test_blind_torques_are_float64_for_float32_joint_rates():
     np.testing.assert_allclose(tau, -0.2 * np.array([0.5, -0.25, 0.125]), rtol=1e-7)
 
 
+def test_fade_in_torques_are_float64_for_float32_joint_rates():
+    # after re-acquisition the fade-in subtracts (1 − φ) D q̇: with float32 rates those terms are float32,
+    # and the torques still come back as float64 (as the blind branch's do)
+    ctrl, robot, cam = make(options=IBVSPIDOptions(invalid_policy="brake", lost_timeout_s=1.0))
+    X = cam.to_image(np.array([0.003, 0.0]))
+    ctrl.measure(0.0, Measurement(0.0, X, True))
+    ctrl.step(0.0, np.zeros(3), np.zeros(3))
+    ctrl.measure(1e-3, Measurement(1e-3, np.full(2, np.nan), False, "occluded"))
+    ctrl.step(1e-3, np.zeros(3), np.zeros(3))
+    t = 2e-3
+    while not ctrl.tracking:                      # the valid frames that re-establish tracking
+        ctrl.measure(t, Measurement(t, X, True))
+        ctrl.step(t, np.zeros(3), np.zeros(3))
+        t += 1e-3
+    qd = np.array([0.5, -0.25, 0.125], dtype=np.float32)
+    tau = ctrl.step(t, np.zeros(3), qd)
+    assert ctrl._fade_in is not None and tau.dtype == np.float64   # still fading in, torques in float64
+
+
 def test_before_the_first_frame_the_log_has_zero_filter_output():
     ctrl, robot, cam = make()
     assert ctrl.lost is False and ctrl.tracking is False   # flags are bools from the start
