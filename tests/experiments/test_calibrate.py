@@ -75,7 +75,8 @@ def test_calibrate_refuses_unreadable_files_and_bad_options_naming_them(pair, tm
     binary.write_bytes(bytes(range(256)) * 8)
     assert "is not a CSV text file" in _refused([str(feats), str(binary), *out], capsys)
     assert "is not a CSV text file" in _refused([str(binary), str(log), *out], capsys)
-    for option, value in (("--threshold-px", "-1"), ("--threshold-px", "nan"), ("--time-offset-s", "nan")):
+    for option, value in (("--threshold-px", "-1"), ("--threshold-px", "nan"), ("--time-offset-s", "nan"),
+                          ("--fps", "nan"), ("--fps", "0")):
         err = _refused([str(feats), str(log), option, value, *out], capsys)
         assert f"{option} = {float(value)}" in err and "not allowed" in err
     rows = log.read_text().splitlines()
