@@ -149,7 +149,6 @@ class _Stepped:
 
     def __init__(self, dt_s: float, omega: float, start: tuple[float, float] | None):
         self.dt_s = check_positive("dt_s", dt_s)
-        self._omega = omega
         self._lag = FirstOrderLag(omega, self.dt_s) if omega > 0 else None
         self._start = start
         self.reset()

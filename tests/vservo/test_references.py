@@ -76,7 +76,7 @@ def test_cartesian_circle_derivatives():
                                      ({"prefilter_rad_s": math.nan}, "prefilter_rad_s"),
                                      ({"center_px": (1.0,)}, "center_px")])
 def test_bad_square_params(kw, name):
-    with pytest.raises(ParameterError, match=name):
+    with pytest.raises(ParameterError, match="^" + name):
         SquareWaveParams(**kw)
 
 
@@ -85,17 +85,18 @@ def test_pairs_are_checked_element_by_element_with_their_index():
     # _check_pair: a pair must be a tuple or list of 2, each element checked under "name[i]"
     with pytest.raises(ParameterError, match=r"center_px = \(1\.0, 2\.0, 3\.0\) is not allowed: expected 2 numbers"):
         SquareWaveParams(center_px=(1.0, 2.0, 3.0))
-    with pytest.raises(ParameterError, match="expected 2 numbers"):
+    with pytest.raises(ParameterError, match="^center_px = array.* is not allowed: expected 2 numbers"):
         SquareWaveParams(center_px=np.array([1.0, 2.0]))
-    with pytest.raises(ParameterError, match=r"center_px\[1\]"):
+    with pytest.raises(ParameterError, match=r"^center_px\[1\] = nan is not allowed"):
         SquareWaveParams(center_px=(1.0, math.nan))
-    with pytest.raises(ParameterError, match=r"amplitude_px\[1\]"):
+    nonneg = r"^amplitude_px\[1\] = -1\.0 is not allowed: expected a finite number >= 0"
+    with pytest.raises(ParameterError, match=nonneg):
         SquareWaveParams(amplitude_px=(1.0, -1.0))
-    with pytest.raises(ParameterError, match=r"frequency_hz\[1\]"):
+    with pytest.raises(ParameterError, match=r"^frequency_hz\[1\] = 0\.0 is not allowed: expected a finite number > 0"):
         SquareWaveParams(frequency_hz=(1.0, 0.0))
-    with pytest.raises(ParameterError, match=r"phase_rad\[0\]"):
+    with pytest.raises(ParameterError, match=r"^phase_rad\[0\] = inf is not allowed"):
         SquareWaveParams(phase_rad=(math.inf, 0.0))
-    with pytest.raises(ParameterError, match="prefilter_rad_s"):
+    with pytest.raises(ParameterError, match="^prefilter_rad_s = -1.0 is not allowed"):
         SquareWaveParams(prefilter_rad_s=-1.0)
     SquareWaveParams(amplitude_px=(0.0, 0.0), prefilter_rad_s=0.0)   # the limits that are allowed
 
@@ -105,7 +106,7 @@ def test_pairs_are_checked_element_by_element_with_their_index():
                                      ({"t_step_s": -1e-3}, "t_step_s"),
                                      ({"prefilter_rad_s": -1.0}, "prefilter_rad_s")])
 def test_bad_step_params(kw, name):
-    with pytest.raises(ParameterError, match=name):
+    with pytest.raises(ParameterError, match="^" + name + " = "):   # the key itself, not a longer name
         StepParams(**kw)
 
 
@@ -115,7 +116,7 @@ def test_bad_step_params(kw, name):
                                      ({"phase_rad": math.nan}, "phase_rad"),
                                      ({"direction": 0}, "direction")])
 def test_bad_image_circle_params(kw, name):
-    with pytest.raises(ParameterError, match=name):
+    with pytest.raises(ParameterError, match="^" + name + " = "):   # the key itself, not a longer name
         ImageCircleParams(**kw)
 
 
@@ -125,7 +126,7 @@ def test_bad_image_circle_params(kw, name):
                                      ({"phase_rad": math.inf}, "phase_rad"),
                                      ({"direction": 2}, "direction")])
 def test_bad_cartesian_circle_params(kw, name):
-    with pytest.raises(ParameterError, match=name):
+    with pytest.raises(ParameterError, match="^" + name + " = "):   # the key itself, not a longer name
         CartesianCircleParams(**kw)
 
 
@@ -196,9 +197,9 @@ def test_constant_reference_is_floats_and_validated():
     c = ConstantReference((3, 4))
     c.reset()
     assert c.xy(5.0) == (3.0, 4.0) and all(type(v) is float for v in c.xy(0.0))
-    with pytest.raises(ParameterError, match="target_px"):
+    with pytest.raises(ParameterError, match=r"^target_px = \(1\.0,\) is not allowed: expected 2 numbers"):
         ConstantReference((1.0,))
-    with pytest.raises(ParameterError, match=r"target_px\[0\]"):
+    with pytest.raises(ParameterError, match=r"^target_px\[0\] = nan is not allowed"):
         ConstantReference((math.nan, 1.0))
 
 
@@ -233,3 +234,39 @@ def test_cartesian_circle_direction_phase_and_attributes():
         np.testing.assert_allclose((pp - pm) / (2 * d), v0, rtol=1e-6, atol=1e-10)
         np.testing.assert_allclose((vp - vm) / (2 * d), a0, rtol=1e-6, atol=1e-9)
     np.testing.assert_array_equal(c(0.4), c.sample(0.4)[0])
+
+
+def test_stepped_references_check_their_period_and_keep_their_params():
+    p = SquareWaveParams()
+    with pytest.raises(ParameterError, match=r"^dt_s = 0\.0 is not allowed"):
+        SquareWaveReference(p, 0.0)
+    assert SquareWaveReference(p, DT).params is p
+    s = StepParams()
+    assert StepReference(s, DT).params is s
+
+
+def test_a_slow_prefilter_still_filters():
+    # any ω > 0 is a prefilter (ω = 0.5 rad/s here: after 1 s the reference has covered 1 − e^{−0.5} of the step)
+    ref = SquareWaveReference(SquareWaveParams(prefilter_rad_s=0.5), DT)
+    u, v = [ref.xy(k * DT) for k in range(1001)][-1]
+    assert u == pytest.approx(64.0 + 16.0 * (1.0 - math.exp(-0.5 * 1.0)), abs=1e-9) and u == v
+
+
+def test_half_period_boundary_is_the_low_half():
+    # "+1 if frac(f t + φ/2π) < ½ else −1": a phase whose computed frac (with the 1e-9 allowance) is ½ exactly
+    phase = 3.1415926473066076
+    assert (phase / (2 * math.pi) + 1e-9) % 1.0 == 0.5
+    p = SquareWaveParams(phase_rad=(phase, 0.0), prefilter_rad_s=0.0)
+    assert SquareWaveReference(p, DT).xy(0.0) == (48.0, 80.0)
+    assert tuple(p.raw_px(0.0)[0]) == (48.0, 80.0)
+
+
+def test_step_at_t_zero_is_smoothed_from_the_initial_value_and_a_rounded_step_time_falls_on_its_tick():
+    s = StepReference(StepParams(initial_px=(0.0, 0.0), final_px=(10.0, 10.0), t_step_s=0.0,
+                                 prefilter_rad_s=20.0), DT)
+    assert s.xy(0.0) == (0.0, 0.0)                        # the lag starts at initial_px, not at the step's end
+    assert s.xy(0.05)[0] == pytest.approx(10.0 * (1.0 - math.exp(-20.0 * 0.05)), abs=1e-9)
+    t_step = 0.1 + 1e-12                                  # 1e-12 s after tick 100: the step is taken at that tick
+    assert 100 * DT >= t_step - 1e-12
+    s = StepReference(StepParams(initial_px=(0.0, 0.0), final_px=(10.0, 10.0), t_step_s=t_step), DT)
+    assert s.xy(0.099) == (0.0, 0.0) and s.xy(0.1) == (10.0, 10.0)
