@@ -256,9 +256,10 @@ def test_half_period_boundary_is_the_low_half():
     # "+1 if frac(f t + φ/2π) < ½ else −1": a phase whose computed frac (with the 1e-9 allowance) is ½ exactly
     phase = 3.1415926473066076
     assert (phase / (2 * math.pi) + 1e-9) % 1.0 == 0.5
-    p = SquareWaveParams(phase_rad=(phase, 0.0), prefilter_rad_s=0.0)
-    assert SquareWaveReference(p, DT).xy(0.0) == (48.0, 80.0)
-    assert tuple(p.raw_px(0.0)[0]) == (48.0, 80.0)
+    for phases, low in (((phase, 0.0), (48.0, 80.0)), ((0.0, phase), (80.0, 48.0))):   # each axis
+        p = SquareWaveParams(phase_rad=phases, prefilter_rad_s=0.0)
+        assert SquareWaveReference(p, DT).xy(0.0) == low
+        assert tuple(p.raw_px(0.0)[0]) == low
 
 
 def test_step_at_t_zero_is_smoothed_from_the_initial_value_and_a_rounded_step_time_falls_on_its_tick():
