@@ -4,31 +4,12 @@ import math
 
 import numpy as np
 
+from tests.vservo.test_certificate import ConstMass  # the constant-mass model the certificate tests use
 from vsbase.planar import PlanarCamera
 from vservo.certificate import certify
 from vservo.certificate_lyapunov import RegionOfAttraction
 from vservo.certificate_report import _excursion, fmt_rho
 from vservo.ibvs import IBVSPIDGains
-
-
-class ConstMass:
-    n_active = 3
-
-    def __init__(self, M):
-        self.M = np.asarray(M, float)
-        self.S = np.array([[7.0, 1.0], [-3.0, 6.0], [-4.0, -6.5]])
-
-    def task_mass_matrix(self, p):
-        return self.M
-
-    def task_coriolis_matrix(self, p, v):
-        return np.zeros((2, 2))
-
-    def actuation_jacobian(self, q):
-        return self.S
-
-    def actuation_rows(self, q):
-        return self.S.tolist()
 
 
 def grid(half=0.01, n=3):
