@@ -478,6 +478,8 @@ class Tracker:
             broke_band = aref > 0.0 and area < band
             band_text = f"expected area / area_ratio = {aref:.1f} / {ratio:g} = {band:.1f} px"
         limits = ([f"{fixed} = {lim:g}"] if broke_fixed else []) + ([band_text] if broke_band else [])
+        if not limits:   # not expected (the kernel applies these limits); never an empty comparison
+            limits = [f"{fixed} = {lim:g}"]
         expected = f", expected ≈ {aref:.0f} px" if aref > 0.0 and not broke_band else ""
         return f"blob too {word} ({area} px {rel} " + f" and {rel} ".join(limits) + f"{expected})"
 
