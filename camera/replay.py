@@ -27,7 +27,8 @@ from camera.tracker import Tracker
 from vsbase.errors import ParameterError
 
 __all__ = ["FeatureTable", "track_source", "check_init_px", "write_features_csv", "read_features_csv",
-           "FEATURE_COLUMNS", "invalid_hint", "dominant_reason_warning", "undistort_table"]
+           "FEATURE_COLUMNS", "invalid_hint", "reason_key", "reason_counts", "dominant_reason_warning",
+           "undistort_table"]
 
 FEATURE_COLUMNS = ("frame", "t_s", "u_px", "v_px", "valid")
 
@@ -73,6 +74,21 @@ def invalid_hint(reason: str) -> str:
         if reason.startswith(start):
             return hint
     return ""
+
+
+def reason_key(reason: str) -> str:
+    """The kind of an invalid frame's ``reason``: its text before the details in brackets."""
+    return reason.split(" (")[0]
+
+
+def reason_counts(reasons, missing: str | None = None) -> dict[str, int]:
+    """Invalid frames per :func:`reason_key` (empty reasons skipped, or counted as ``missing`` when given)."""
+    counts: dict[str, int] = {}
+    for r in reasons:
+        if r or missing is not None:
+            key = reason_key(r or missing)
+            counts[key] = counts.get(key, 0) + 1
+    return counts
 
 
 def dominant_reason_warning(counts: dict[str, int], n_frames: int,
@@ -198,13 +214,11 @@ def track_source(source: FrameSource, tracker: Tracker | None = None, *,
         idx = table.frame
         table.u_true_px = np.asarray(truth["u_true_px"], float)[idx]
         table.v_true_px = np.asarray(truth["v_true_px"], float)[idx]
-    counts: dict[str, int] = {}
+    counts = reason_counts(reasons)
     hint_counts: dict[str, dict[str, int]] = {}   # per reason: how many of its frames call for each hint
     for r in reasons:
         if r:
-            key = r.split(" (")[0]
-            counts[key] = counts.get(key, 0) + 1
-            per = hint_counts.setdefault(key, {})
+            per = hint_counts.setdefault(reason_key(r), {})
             h = invalid_hint(r)
             per[h] = per.get(h, 0) + 1
     summary = {

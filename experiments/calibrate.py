@@ -23,10 +23,10 @@ import numpy as np
 
 from camera import Tracker, TrackerParams, open_source, read_features_csv, track_source
 from camera.calibrate import PlanarFit, fit_planar_camera, fit_problems
-from camera.replay import dominant_reason_warning
+from camera.replay import dominant_reason_warning, reason_counts
 from vsbase.errors import ParameterError
 from vsbase.params import check_finite, check_positive, check_range, from_mapping, parse_assignment
-from vservo.session import check_output_file, write_text_atomic
+from vservo.session import check_output_file, same_file, write_text_atomic
 
 __all__ = ["joint_log_positions", "calibrate", "calibration_toml"]
 
@@ -147,10 +147,7 @@ def _check_tracked(recording: str | Path, table) -> None:
     if len(table) == 0:
         raise ParameterError(f"calibration refused: {recording} has no frames")
     if not table.valid.any():
-        counts: dict[str, int] = {}
-        for r in table.reason:
-            key = (r or "invalid (no reason recorded)").split(" (")[0]
-            counts[key] = counts.get(key, 0) + 1
+        counts = reason_counts(table.reason, missing="invalid (no reason recorded)")
         why = dominant_reason_warning(counts, len(table)) or f"none of its {len(table)} frames is valid"
         raise ParameterError(f"calibration refused: no frame of {recording} was tracked: {why}")
 
@@ -187,21 +184,11 @@ def report(fit: PlanarFit) -> str:
     ])
 
 
-def _same_file(a: Path, b: Path) -> bool:
-    """Whether ``a`` and ``b`` name one file (the same resolved path, or one file under two names)."""
-    try:
-        if a.resolve() == b.resolve():
-            return True
-        return a.exists() and b.exists() and a.samefile(b)
-    except OSError:
-        return False
-
-
 def main(args) -> int:
     """``vservo calibrate`` (the parsed arguments of :mod:`vservo.cli`); returns the exit code."""
     out = check_output_file(args.out, "--out")   # before the video is tracked
     for what, path in (("the recording", args.recording), ("the joint log", args.joint_log)):
-        if _same_file(out, Path(path)):
+        if same_file(out, path):
             raise ParameterError(f"--out {str(out)!r} is not allowed: it is {what} ({path}), which it would "
                                  "overwrite; give another file name")
     fit, problems = calibrate(args.recording, args.joint_log, robot=args.robot, time_offset_s=args.time_offset_s,

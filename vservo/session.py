@@ -54,7 +54,7 @@ from vservo.loop import RunResult, run_loop
 __all__ = [
     "Outcome", "default_out_dir", "remove_if_empty", "prepare_out_dir", "check_output_file", "RUN_FILES",
     "REPLAY_FILES", "EARLIER_RESULTS", "earlier_results", "check_previous_run", "clear_previous_run",
-    "event_counts", "atomic_path", "write_text_atomic", "write_json", "write_events", "execute"
+    "same_file", "event_counts", "atomic_path", "write_text_atomic", "write_json", "write_events", "execute"
 ]
 
 
@@ -161,18 +161,19 @@ def check_previous_run(out: Path, force: bool, held: Sequence[str] = ()) -> bool
     return True
 
 
-def clear_previous_run(out: Path, force: bool, keep: Sequence[str | Path] = ()) -> None:
+def clear_previous_run(out: Path, force: bool, keep: Sequence[str | Path] = (), held: Sequence[str] = ()) -> None:
     """Refuse to mix new results into ``out`` holding earlier ones, unless ``force`` (then their files go).
 
-    The rule of :func:`check_previous_run`; the files removed are those of a run (:data:`RUN_FILES`), a
+    The rule of :func:`check_previous_run` (``held``: more names it would replace, which the caller
+    removes itself: a sweep's point directories); the files removed are those of a run (:data:`RUN_FILES`), a
     replay (:data:`REPLAY_FILES`), a sweep's ``sweep.csv`` and the figures (``*.png``), except the files
     ``keep`` names (the recording a replay reads, and its sidecar)."""
-    if not check_previous_run(out, force):
+    if not check_previous_run(out, force, held):
         return
     kept = [Path(k) for k in keep if Path(k).exists()]
 
     def remove(path: Path) -> None:
-        if path.exists() and not any(_same_file(path, k) for k in kept):
+        if path.exists() and not any(same_file(path, k) for k in kept):
             path.unlink()
 
     for name in (*RUN_FILES, *REPLAY_FILES, "sweep.csv"):
@@ -181,9 +182,11 @@ def clear_previous_run(out: Path, force: bool, keep: Sequence[str | Path] = ()) 
         remove(png)
 
 
-def _same_file(a: Path, b: Path) -> bool:
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether ``a`` and ``b`` name one file: the same resolved path, or one existing file under two names."""
+    a, b = Path(a), Path(b)
     try:
-        return a.samefile(b)
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
     except OSError:
         return False
 

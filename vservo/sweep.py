@@ -40,7 +40,7 @@ from vsbase.params import parse_assignment
 from vservo import experiment as registry
 from vservo import interrupt
 from vservo.console import round_sig
-from vservo.session import atomic_path, check_previous_run, clear_previous_run, prepare_out_dir
+from vservo.session import atomic_path, clear_previous_run, prepare_out_dir
 
 __all__ = ["SweepPoint", "parse_grid", "expand", "STATES", "STOP_GRACE_S", "run_point", "sweep", "write_sweep_csv"]
 
@@ -227,10 +227,8 @@ def _clear_previous_sweep(out: Path, points: list[SweepPoint], force: bool) -> N
     """Refuse an ``out`` holding earlier results unless ``force``; with it, remove them."""
     dirs = _previous_points(out, points)
     held = [f"{d.name}/" for d in dirs] if len(dirs) <= 2 else [f"{len(dirs)} point directories"]
-    if not check_previous_run(out, force, held if dirs else ()):
-        return
-    clear_previous_run(out, True)
-    for d in dirs:
+    clear_previous_run(out, force, held=held if dirs else ())
+    for d in dirs:   # reached with dirs only under force: check_previous_run refuses them otherwise
         shutil.rmtree(d)
 
 
