@@ -363,6 +363,10 @@ def measure_figures(scratch: Path) -> dict:
     return {"files": files}
 
 
+def render_figures(d: dict) -> str:
+    return ""   # the figures section has no README block: it only refreshes docs/figures/
+
+
 # ----------------------------------------------------------------------------- speed (machine-dependent)
 SPEED_REPEATS = 3
 
@@ -444,10 +448,6 @@ _BLOCK = re.compile(r"<!-- numbers:(?P<name>[\w-]+) -->\n(?P<body>(?:.*?\n)?)<!-
 
 def render(name: str, data: dict) -> str:
     return globals()[f"render_{name}"](data[name])
-
-
-def render_figures(d: dict) -> str:
-    return ""
 
 
 def rewrite(text: str, data: dict) -> str:

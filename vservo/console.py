@@ -156,8 +156,9 @@ def table(rows: Sequence[dict], columns: Sequence[str], indent: str = "  ", raw:
     Columns in ``raw`` (a sweep's grid keys) keep their key as the header and their values as given.
     """
     plain = ("point", "exit_code", "status", "state", *raw)
-    head = [c if c in raw else c.replace("_", " ") if c in plain else _parts(c, 1.0)[0] for c in columns]
-    units = ["" if c in plain else (f"[{_parts(c, 1.0)[2]}]" if _parts(c, 1.0)[2] else "") for c in columns]
+    labels = {c: _parts(c, 1.0) for c in columns if c not in plain}   # (label, text, unit) of a metric column
+    head = [c if c in raw else c.replace("_", " ") if c in plain else labels[c][0] for c in columns]
+    units = ["" if c in plain else (f"[{labels[c][2]}]" if labels[c][2] else "") for c in columns]
     # a key a row does not have (a refused point has no metrics): "–"; a key with no value: "never" or "–"
     cells = [["–" if c not in r else str(r[c]) if c in plain or isinstance(r[c], str)
               else _parts(c, r[c], r)[1] for c in columns] for r in rows]

@@ -7,8 +7,8 @@ the experiment (``experiment.get(name).build(cfg)``, not timed; reported as
 ``build_s``) and time :func:`vservo.loop.run_loop` only — no plots, no run
 directory — after one untimed warm-up run of the case (``warmup_s``: numba
 loading its cached kernels and other one-off costs).  The per-update figures reuse the package benchmarks
-(:mod:`benchmarks.bench_robots`, :mod:`benchmarks.bench_control`,
-:mod:`benchmarks.bench_camera`); the accuracy figures repeat the robots tests'
+(:mod:`experiments.benchmarks.bench_robots`, :mod:`experiments.benchmarks.bench_control`,
+:mod:`experiments.benchmarks.bench_camera`); the accuracy figures repeat the robots tests'
 comparisons of the pymunk plants against the analytic models
 (:mod:`robots.reference`) at the plants' default settings.  The Gymnasium
 figures (:mod:`experiments.benchmarks.bench_gym`, with the ``gym`` extra) compare
