@@ -204,7 +204,6 @@ class VServoEnv(gym.Env):
         self._N = self._sim.sched.n_total
         self._done = True
         self._image = None
-        self._frames = 0   # frames delivered at the last pause
 
         cam = cfg.camera
         w, h = cam.width_px, cam.height_px
@@ -243,7 +242,6 @@ class VServoEnv(gym.Env):
             raise err
         self._done = False
         t, obs, e, frames, _ = self._observation()
-        self._frames = frames
         return obs, {"t_s": t, "frames": frames, "events": [], "image_error_px": e}
 
     def step(self, action):
@@ -259,7 +257,7 @@ class VServoEnv(gym.Env):
         self._actor.set(self._check_action(action))
         sim = self._sim
         events = sim.result.events
-        n_events, n_frames = len(events), self._frames
+        n_events, n_frames = len(events), sim.frames_delivered
         sim.step(self._m)
         err = sim.result.error
         if err is not None and not isinstance(err, VServoError):
@@ -268,12 +266,11 @@ class VServoEnv(gym.Env):
         truncated = not terminated and (sim.finished or sim.tick >= self._N)
         self._done = terminated or truncated
         t, obs, e, frames, tau = self._observation()
-        self._frames = frames
         penalty = 0.0
         for x, w in zip(tau.tolist(), self._inv_tau_max2):
             penalty += x * x * w
-        info = {"t_s": t, "frames": frames - n_frames,
-                "events": [dict(ev) for ev in events[n_events:]] if len(events) > n_events else [],
+        new = events[n_events:]
+        info = {"t_s": t, "frames": frames - n_frames, "events": [dict(ev) for ev in new] if new else [],
                 "image_error_px": e}
         if terminated:
             info["error"] = f"{type(err).__name__}: {err}"
@@ -342,14 +339,14 @@ class VServoEnv(gym.Env):
     def _observation(self) -> tuple:
         """``(t_s, observation, image error [px] of the reward, frames delivered, held torque)`` at the pause."""
         t, m, lv, frames, q_m, qd_m, tau = self._sim.pause()
-        rx, ry = ref = self.reference.xy(t)
+        ref = self.reference.xy(t)
         if lv is None:
             feats, e = np.zeros(2), 0.0
         else:
-            u, v = lv.uv_px.tolist()
-            feats, e = np.array((u, v)), math.hypot(rx - u, ry - v)
+            feats = lv.uv_px.copy()
+            e = math.hypot(ref[0] - feats[0], ref[1] - feats[1])
         obs = {"features_px": feats, "valid": 0 if m is None or not m.valid else 1,
-               "age_s": np.array((t if m is None else t - m.t_capture_s,)),
+               "age_s": np.array([t if m is None else t - m.t_capture_s]),
                "reference_px": np.array(ref), "q_rad": q_m.copy(), "qd_rad_s": qd_m.copy()}
         if self._wants_image:
             if m is not None and m.frame is not None:
