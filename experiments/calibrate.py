@@ -102,7 +102,12 @@ def _features(recording: str | Path, tracker_sets: list[str], fps: float | None)
     if p.suffix.lower() == ".csv":
         return read_features_csv(p)
     sets = dict(parse_assignment(s) for s in tracker_sets)
-    params = from_mapping(TrackerParams, {k.removeprefix("tracker."): v for k, v in sets.items()})
+    for key in sets:
+        if not key.startswith("tracker."):
+            raise ParameterError(f"--set {key} is not allowed: calibrate takes only the tracker's keys, "
+                                 f"tracker.… (e.g. --set tracker.polarity=dark)")
+    params = from_mapping(TrackerParams, {k.removeprefix("tracker."): v for k, v in sets.items()},
+                          prefix="tracker.")
     with open_source(p, fps=fps) as src:
         return track_source(src, Tracker(params)), src.frame_size
 

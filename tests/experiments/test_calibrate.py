@@ -88,3 +88,22 @@ def test_calibrate_refuses_unreadable_files_and_bad_options_naming_them(pair, tm
     short.write_text("\n".join([*rows[:5], "0.2,0.001", *rows[6:]]) + "\n")
     assert "line 6 has 2 values" in _refused([str(feats), str(short), *out], capsys)
     assert not (tmp_path / "cam.toml").exists()
+
+
+def test_calibrate_set_takes_tracker_keys_and_names_them_in_full(tmp_path, capsys):
+    """``--set`` of calibrate configures the tracker: a bad value is named by its dotted key, as in replay,
+    and a key outside ``tracker.`` is refused (it used to be read as a tracker key without its prefix)."""
+    from tests.camera import footage as fg
+
+    rng = np.random.default_rng(2)
+    video = fg.write_video(tmp_path / "c.avi", [fg.frame(fg.flat(), [(u, v, fg.R_PX)], rng=rng)
+                                                for u, v in fg.path(4)], "MJPG")
+    log = tmp_path / "log.csv"
+    log.write_text("t_s,x_m,y_m\n0,0,0\n1,0,0\n")
+    out = ["--out", str(tmp_path / "cam.toml")]
+    err = _refused([str(video), str(log), "--set", "tracker.polarity=foo", *out], capsys)
+    assert "tracker.polarity = 'foo' is not allowed" in err
+    err = _refused([str(video), str(log), "--set", "tracker.polarty=dark", *out], capsys)
+    assert "tracker.polarty" in err and "tracker.polarity" in err
+    err = _refused([str(video), str(log), "--set", "polarity=dark", *out], capsys)
+    assert "--set polarity is not allowed" in err and "tracker." in err
