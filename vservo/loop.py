@@ -480,7 +480,7 @@ class _Control:
     Works on plain floats (the plant's state as lists, the torque clipped per
     joint) and leaves the held torque in ``tau`` for the plant.  A tick is
     :meth:`sense` (checks and encoders: ``q, qd`` true, ``q_m, qd_m`` read)
-    then :meth:`act` (controller, saturation, log row); :meth:`update` does both.
+    then :meth:`act` (controller, saturation, log row).
     """
 
     def __init__(self, plant: Plant, controller: Controller, options: LoopOptions, cam: _Camera | None,
@@ -500,11 +500,6 @@ class _Control:
         self.q = self.qd = self.q_m = self.qd_m = None
         self.x = self.y = math.nan
         self.safety = options.safety
-
-    def update(self, t: float, k: int) -> None:
-        """The whole control tick ``k`` at ``t`` [s]."""
-        self.sense(t, k)
-        self.act(t)
 
     def sense(self, t: float, k: int) -> None:
         """State checks (non-finite state, loop-closure gap every ``n_gap`` ticks), then the encoders."""

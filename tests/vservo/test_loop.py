@@ -204,6 +204,26 @@ def test_pause_point_state_is_what_the_controller_gets_next():
     assert s.last_valid is s.measurement
 
 
+def test_pause_is_the_state_snapshot_in_one_call():
+    """``pause()`` (what the Gymnasium env reads every step) gives the same time, frames and readings as
+    ``state()`` at every pause, with and without a camera."""
+    for with_camera in (True, False):
+        plant, ctrl, sensor, opts = _noisy_run_parts(jitter_s=0.0)
+        sim = Simulator(plant, ctrl, sensor if with_camera else None, opts)
+        sim.reset(np.random.default_rng(1), q0=[0.01, -0.02], qd0=[0.05, 0.0])
+        for _ in range(12):
+            t, m, lv, n, q_m, qd_m, tau = sim.pause()
+            s = sim.state()
+            assert t == s.t_s and m is s.measurement and lv is s.last_valid and n == s.frames_delivered
+            np.testing.assert_array_equal(np.asarray(q_m, dtype=float), s.q_meas)
+            np.testing.assert_array_equal(np.asarray(qd_m, dtype=float), s.qd_meas)
+            np.testing.assert_array_equal(np.asarray(tau, dtype=float), s.tau_Nm)
+            sim.step()
+        assert (n > 0) == with_camera and (m is not None) == with_camera
+        # with frames the image PD acts: the torque read is the held one, not a fresh zero
+        assert np.any(np.asarray(tau) != 0.0) == with_camera
+
+
 def test_step_frame_pauses_where_a_new_frame_is_first_used():
     sim = Simulator(*_noisy_run_parts(jitter_s=0.0))
     sim.reset(np.random.default_rng(0))
