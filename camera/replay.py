@@ -125,7 +125,10 @@ class FeatureTable:
         Undistorted coordinates [px] when lens intrinsics were given.
     summary : dict
         ``frames``, ``valid``, ``invalid``, ``decode_s``, ``track_s``,
-        ``decode_fps``, ``track_fps`` (frames per second of each stage),
+        ``decode_fps``, ``track_fps`` (frames per second of each stage; with
+        two frames or more, tracking counts from the second frame on),
+        ``first_track_s`` (the first frame's tracking, which also loads the
+        compiled kernels),
         ``fps`` (the source's frame rate), ``frame_size``, ``warnings``,
         ``reasons`` (count per invalid reason), and with truth
         ``rms_error_px`` / ``max_error_px`` over the valid frames.
@@ -175,7 +178,10 @@ def track_source(source: FrameSource, tracker: Tracker | None = None, *,
                  max_frames: int | None = None) -> FeatureTable:
     """Run every frame of ``source`` through ``tracker`` (default ``Tracker()``).
 
-    Decoding and tracking are timed separately (``time.perf_counter``).  A
+    Decoding and tracking are timed separately (``time.perf_counter``).  The
+    first frame's tracking, which loads the compiled kernels, is reported
+    apart (``first_track_s``) and, with two frames or more, left out of
+    ``track_s`` and ``track_fps``: they give the steady rate.  A
     ``tracker.init_px`` outside the frame is refused (ParameterError) before
     the first frame is tracked.  A source error (truncated file, a frame of another size) propagates as
     FrameSourceError.
@@ -185,6 +191,7 @@ def track_source(source: FrameSource, tracker: Tracker | None = None, *,
     tracker.reset()
     frames, ts, us, vs, oks, reasons = [], [], [], [], [], []
     t_decode = t_track = 0.0
+    t_first = math.nan
     it = iter(source)
     clock = time.perf_counter
     while max_frames is None or len(frames) < max_frames:
@@ -198,7 +205,10 @@ def track_source(source: FrameSource, tracker: Tracker | None = None, *,
         res = tracker.track(img)
         t2 = clock()
         t_decode += t1 - t0
-        t_track += t2 - t1
+        if frames:
+            t_track += t2 - t1
+        else:
+            t_first = t2 - t1
         frames.append(i)
         ts.append(t)
         us.append(res.uv_px[0])
@@ -210,6 +220,7 @@ def track_source(source: FrameSource, tracker: Tracker | None = None, *,
                          valid=np.asarray(oks, dtype=bool), reason=reasons)
     truth = getattr(source, "truth", None)
     n = len(frames)
+    n_steady, t_steady = (n - 1, t_track) if n > 1 else (n, 0.0 if n == 0 else t_first)
     if truth is not None and n:
         idx = table.frame
         table.u_true_px = np.asarray(truth["u_true_px"], float)[idx]
@@ -229,9 +240,10 @@ def track_source(source: FrameSource, tracker: Tracker | None = None, *,
         "fps": float(getattr(source, "fps", math.nan)),
         "frame_size": list(getattr(source, "frame_size", (0, 0))),
         "decode_s": t_decode,
-        "track_s": t_track,
+        "track_s": t_steady,
+        "first_track_s": t_first,
         "decode_fps": n / t_decode if t_decode > 0 else math.inf,
-        "track_fps": n / t_track if t_track > 0 else math.inf,
+        "track_fps": n_steady / t_steady if t_steady > 0 else math.inf,
         "reasons": counts,
         "warnings": list(getattr(source, "warnings", [])),
     }

@@ -283,3 +283,34 @@ def test_the_dominant_size_reason_points_at_the_limit_that_fired():
     assert "tracker.area_ratio" in invalid_hint("blob too small (20 px < expected area / area_ratio = "
                                                 "64.0 / 2 = 32.0 px)")
     assert "tracker.min_area_px" in invalid_hint("blob too small (9 px < min_area_px = 16)")
+
+
+def test_the_first_frames_tracking_is_timed_apart_from_the_steady_rate():
+    """The first ``track()`` also loads the compiled kernels (about 1,600 frames/s on a 1,501-frame replay
+    where the steady rate is about 22,000): it is reported as ``first_track_s`` and kept out of
+    ``track_s`` and ``track_fps``."""
+    import time
+
+    class SlowFirst(Tracker):
+        calls = 0
+
+        def track(self, img):
+            SlowFirst.calls += 1
+            if SlowFirst.calls == 1:
+                time.sleep(0.2)
+            return super().track(img)
+
+    class Frames:
+        frame_size = (64, 48)
+
+        def __iter__(self):
+            for k in range(5):
+                img = np.zeros((48, 64), np.uint8)
+                img[20:26, 10 + k:16 + k] = 255
+                yield k, k / 50.0, img
+
+    s = track_source(Frames(), SlowFirst()).summary
+    assert s["first_track_s"] >= 0.2 and s["track_s"] < 0.1
+    assert s["track_fps"] == pytest.approx(4 / s["track_s"])
+    one = track_source(Frames(), Tracker(), max_frames=1).summary
+    assert one["track_s"] == one["first_track_s"] > 0 and one["track_fps"] == pytest.approx(1 / one["track_s"])
