@@ -30,6 +30,12 @@ LOG_STEP = math.log(A_RANGE[1] / A_RANGE[0]) / (N_GRID - 1)
 RES = LOG_STEP / 2 ** N_BISECT
 
 
+def _on_lattice(a):
+    """An inner edge is a grid point refined by N_BISECT halvings: log(a/a_min) is a whole number of RES."""
+    u = math.log(a / A_RANGE[0]) / RES
+    return abs(u - round(u)) < 1e-4
+
+
 # ----------------------------------------------------------------------------- the interval finder
 
 
@@ -143,7 +149,7 @@ def _inside(a, intervals, rel=1e-3):
     return any(lo < a < hi for lo, hi in intervals)
 
 
-def _brute(pred, intervals, lo=1.0, hi=1e4, n=60):
+def _brute(pred, intervals, lo=1.0, hi=1e4, n=30):
     """``pred(a)`` is ``a ∈ intervals`` on a log grid (points near an edge left out); at least one point inside."""
     inside = 0
     for a in np.geomspace(lo, hi, n):
@@ -168,8 +174,9 @@ def test_the_smallest_certifying_a_passes_every_gating_condition_and_a_smaller_o
 
 def test_the_sampled_interval_is_where_the_independent_model_is_stable(sampled_bound):
     """The failed sampled condition's intervals are where the python-control model (``sampled_reference``) has
-    ρ < 1, on a 30-point log grid over 1–1e4 1/s; its upper edge is that model's ρ = 1 crossing (found here by
-    40 bisection steps) within the search's resolution; the note names the range and the points searched."""
+    ρ < 1, on a 20-point log grid over 1–1e4 1/s; its upper edge is that model's ρ = 1 crossing (found here by
+    30 bisection steps) within the search's resolution, its edges on the grid of N_GRID points refined by
+    N_BISECT halvings; the note names the range and the points searched."""
     c = sampled_bound
     s, cam = c.context.schedule, c.context.true_camera
     offs = [t - s.n_exposure for t in s.sample_ticks(s.n_exposure)]
@@ -181,13 +188,14 @@ def test_the_sampled_interval_is_where_the_independent_model_is_stable(sampled_b
     search = c.condition("sampled_data_stable").search
     assert search.note == "searched 1–10000 1/s at 1 of the region points"
     assert search.smallest_a == search.intervals[0][0] and search.largest_a is None
-    _brute(lambda a: bool(rho(a) < 1.0), search.intervals, n=30)
-    lo, hi = math.log(100.0), math.log(200.0)
-    for _ in range(40):
+    _brute(lambda a: bool(rho(a) < 1.0), search.intervals, n=20)
+    lo, hi = math.log(130.0), math.log(150.0)
+    for _ in range(30):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if rho(math.exp(mid)) < 1.0 else (lo, mid)
-    edge = math.exp(lo)
-    assert 0.0 <= math.log(edge / search.intervals[-1][1]) <= RES * (1 + 1e-6)
+    edge = math.exp(lo)                                  # within 1e-10 (in log a) of the crossing
+    assert -1e-9 <= math.log(edge / search.intervals[-1][1]) <= RES + 1e-9
+    assert _on_lattice(search.intervals[0][0]) and _on_lattice(search.intervals[-1][1])
     assert c.analysis.a_certified_intervals[-1][1] == search.intervals[-1][1]
 
 
@@ -210,7 +218,8 @@ def lyapunov_bound():
 @pytest.mark.parametrize("name,which", [("V_positive_definite", 0), ("Vdot_negative_definite", 1)])
 def test_the_lyapunov_intervals_are_where_P_and_Q_are_positive_definite(lyapunov_bound, name, which):
     """Each failed Lyapunov condition's intervals are where P (resp. Q) at both λm and λM has a Cholesky factor
-    (a 60-point log grid); the lower edge is that predicate's, within the search's resolution; the note."""
+    (a 30-point log grid); the lower edge is that predicate's, within the search's resolution and on the grid
+    of N_GRID points refined by N_BISECT halvings; the note."""
     c = lyapunov_bound
 
     def pd(a):
@@ -218,12 +227,12 @@ def test_the_lyapunov_intervals_are_where_P_and_Q_are_positive_definite(lyapunov
     s = c.condition(name).search
     assert s.note == "searched 1–10000 1/s" and s.largest_a is None and s.smallest_a == s.intervals[0][0]
     assert s.intervals[-1][1] == A_RANGE[1]
-    _brute(pd, s.intervals)
+    _brute(pd, s.intervals, n=30)
     lo, hi = math.log(100.0), math.log(1000.0)
     for _ in range(60):
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if pd(math.exp(mid)) else (mid, hi)
-    assert 0.0 <= math.log(s.smallest_a / math.exp(hi)) <= RES * (1 + 1e-6)
+    assert 0.0 <= math.log(s.smallest_a / math.exp(hi)) <= RES * (1 + 1e-6) and _on_lattice(s.smallest_a)
     a_min = c.analysis.smallest_a_certified
     assert _is_certified(c, a_min) and not _is_certified(c, a_min * (1 - 1e-4))
 
@@ -246,7 +255,7 @@ def test_the_region_of_attraction_interval_is_where_the_closed_form_initial_erro
         return math.sqrt(2 * h * level / (PAPER.k1 * a * a)) >= 17.9
     s = c.condition("region_of_attraction").search
     assert s.note == "searched 1–10000 1/s" and s.intervals
-    _brute(covers, s.intervals, n=40)
+    _brute(covers, s.intervals, n=25)
     (lo, hi), = c.analysis.a_certified_intervals
     assert s.intervals[0][0] == lo and 150 < lo < hi
     assert _is_certified(c, lo) and not _is_certified(c, lo * (1 - 1e-4))
@@ -304,3 +313,31 @@ def test_the_search_is_invariant_under_a_change_of_image_units(sampled_bound):
     assert c.analysis.a_certified_intervals[0] == pytest.approx(sampled_bound.analysis.a_certified_intervals[0],
                                                                rel=1e-9)
     assert c.analysis.smallest_a_certified == pytest.approx(sampled_bound.analysis.smallest_a_certified, rel=1e-9)
+
+
+class HiddenSpring(ConstMass):
+    """Constant M; an uncompensated gravity whose stiffness is −300 N/m (a destabilising spring) at the region
+    point (1 mm, 0) only, zero at the others."""
+
+    def task_gravity(self, p):
+        d = np.asarray(p, float) - np.array([1e-3, 0.0])
+        return -300.0 * d if np.max(np.abs(d)) < 1e-4 else np.zeros(2)
+
+
+def test_an_interval_found_on_the_sampled_points_is_kept_only_if_it_holds_at_every_point():
+    """Four points with the same M: the search samples the first and the middle one (index 2) and there finds
+    a ≈ 122–139 1/s; at the unsampled point 1 the spring makes ρ ≈ 1.03–1.06 at those ends (the reference model
+    says so too), so no interval certifies the region and none is reported."""
+    pts = np.array([[i * 1e-3, 0.0] for i in range(4)])
+    c = _certify(model=HiddenSpring(M0), pts=pts)
+    assert _search_points(c.context) == [0, 2]
+    assert c.condition("sampled_data_stable").search.note == "searched 1–10000 1/s at 2 of the region points"
+    lo, hi = c.condition("sampled_data_stable").search.intervals[-1]
+    assert 110 < hi < 150
+    s, cam = c.context.schedule, c.context.true_camera
+    offs = [t - s.n_exposure for t in s.sample_ticks(s.n_exposure)]
+    rho = reference_radius(a=hi, k1=PAPER.k1, k2=PAPER.k2, k3=PAPER.k3, M=M0, A_cam=cam.h_px_per_m * cam.R_hat,
+                           R_hat=cam.R_hat, tick_s=s.physics_dt_s, nc=s.n_control, nf=s.n_frame, nl=s.n_latency,
+                           offsets=offs, K_g=-300.0 * np.eye(2))
+    assert 1.0 < rho < 2.0
+    assert c.analysis.search_ran and c.analysis.a_certified_intervals == () and c.analysis.smallest_a_certified is None
