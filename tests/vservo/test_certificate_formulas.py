@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.vservo.test_certificate import VaryingMass, _A_independent, random_gains
+from tests.vservo.certificate_models import VaryingMass, _A_independent, random_gains
 from vsbase.errors import ParameterError
 from vservo.certificate import gravity_stiffness, lyapunov_rate, lyapunov_value, region_of_attraction
 from vservo.certificate_lyapunov import characteristic_polynomial, closed_loop_matrix, lyapunov_matrices

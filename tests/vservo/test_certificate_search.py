@@ -13,8 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.vservo.sampled_reference import reference_radius
-from tests.vservo.test_certificate import ConstMass, grid
+from tests.vservo.certificate_models import ConstMass, grid
 from vsbase.planar import PlanarCamera
 from vservo.certificate import certify, loop_context
 from vservo.certificate_lyapunov import lyapunov_matrices
@@ -172,33 +171,6 @@ def test_the_smallest_certifying_a_passes_every_gating_condition_and_a_smaller_o
     assert not _is_certified(c, lo * (1 - 1e-4)) and not _is_certified(c, hi * (1 + 1e-4))
 
 
-def test_the_sampled_interval_is_where_the_independent_model_is_stable(sampled_bound):
-    """The failed sampled condition's intervals are where the python-control model (``sampled_reference``) has
-    ρ < 1, on a 20-point log grid over 1–1e4 1/s; its upper edge is that model's ρ = 1 crossing (found here by
-    30 bisection steps) within the search's resolution, its edges on the grid of N_GRID points refined by
-    N_BISECT halvings; the note names the range and the points searched."""
-    c = sampled_bound
-    s, cam = c.context.schedule, c.context.true_camera
-    offs = [t - s.n_exposure for t in s.sample_ticks(s.n_exposure)]
-
-    def rho(a):
-        return reference_radius(a=a, k1=PAPER.k1, k2=PAPER.k2, k3=PAPER.k3, M=M0, A_cam=cam.h_px_per_m * cam.R_hat,
-                                R_hat=cam.R_hat, tick_s=s.physics_dt_s, nc=s.n_control, nf=s.n_frame,
-                                nl=s.n_latency, offsets=offs)
-    search = c.condition("sampled_data_stable").search
-    assert search.note == "searched 1–10000 1/s at 1 of the region points"
-    assert search.smallest_a == search.intervals[0][0] and search.largest_a is None
-    _brute(lambda a: bool(rho(a) < 1.0), search.intervals, n=20)
-    lo, hi = math.log(130.0), math.log(150.0)
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if rho(math.exp(mid)) < 1.0 else (lo, mid)
-    edge = math.exp(lo)                                  # within 1e-10 (in log a) of the crossing
-    assert -1e-9 <= math.log(edge / search.intervals[-1][1]) <= RES + 1e-9
-    assert _on_lattice(search.intervals[0][0]) and _on_lattice(search.intervals[-1][1])
-    assert c.analysis.a_certified_intervals[-1][1] == search.intervals[-1][1]
-
-
 def _pd(S):
     try:
         np.linalg.cholesky(S)
@@ -334,6 +306,7 @@ def test_an_interval_found_on_the_sampled_points_is_kept_only_if_it_holds_at_eve
     assert c.condition("sampled_data_stable").search.note == "searched 1–10000 1/s at 2 of the region points"
     lo, hi = c.condition("sampled_data_stable").search.intervals[-1]
     assert 110 < hi < 150
+    from tests.vservo.sampled_reference import reference_radius  # python-control: imported only here
     s, cam = c.context.schedule, c.context.true_camera
     offs = [t - s.n_exposure for t in s.sample_ticks(s.n_exposure)]
     rho = reference_radius(a=hi, k1=PAPER.k1, k2=PAPER.k2, k3=PAPER.k3, M=M0, A_cam=cam.h_px_per_m * cam.R_hat,
@@ -341,3 +314,31 @@ def test_an_interval_found_on_the_sampled_points_is_kept_only_if_it_holds_at_eve
                            offsets=offs, K_g=-300.0 * np.eye(2))
     assert 1.0 < rho < 2.0
     assert c.analysis.search_ran and c.analysis.a_certified_intervals == () and c.analysis.smallest_a_certified is None
+
+
+def test_the_sampled_interval_is_where_the_independent_model_is_stable(sampled_bound):
+    """The failed sampled condition's intervals are where the python-control model (``sampled_reference``) has
+    ρ < 1, on a 20-point log grid over 1–1e4 1/s; its upper edge is that model's ρ = 1 crossing (found here by
+    30 bisection steps) within the search's resolution, its edges on the grid of N_GRID points refined by
+    N_BISECT halvings; the note names the range and the points searched."""
+    from tests.vservo.sampled_reference import reference_radius  # python-control: imported only here
+    c = sampled_bound
+    s, cam = c.context.schedule, c.context.true_camera
+    offs = [t - s.n_exposure for t in s.sample_ticks(s.n_exposure)]
+
+    def rho(a):
+        return reference_radius(a=a, k1=PAPER.k1, k2=PAPER.k2, k3=PAPER.k3, M=M0, A_cam=cam.h_px_per_m * cam.R_hat,
+                                R_hat=cam.R_hat, tick_s=s.physics_dt_s, nc=s.n_control, nf=s.n_frame,
+                                nl=s.n_latency, offsets=offs)
+    search = c.condition("sampled_data_stable").search
+    assert search.note == "searched 1–10000 1/s at 1 of the region points"
+    assert search.smallest_a == search.intervals[0][0] and search.largest_a is None
+    _brute(lambda a: bool(rho(a) < 1.0), search.intervals, n=20)
+    lo, hi = math.log(130.0), math.log(150.0)
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if rho(math.exp(mid)) < 1.0 else (lo, mid)
+    edge = math.exp(lo)                                  # within 1e-10 (in log a) of the crossing
+    assert -1e-9 <= math.log(edge / search.intervals[-1][1]) <= RES + 1e-9
+    assert _on_lattice(search.intervals[0][0]) and _on_lattice(search.intervals[-1][1])
+    assert c.analysis.a_certified_intervals[-1][1] == search.intervals[-1][1]

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.vservo.test_certificate import ConstMass
+from tests.vservo.certificate_models import ConstMass
 from vsbase.errors import ConfigurationRefused
 from vsbase.planar import PlanarCamera
 from vservo.certificate import certify, certify_controller
