@@ -218,3 +218,23 @@ def test_hanging_mode_workspace_center_is_below_the_crank_tips(fb_hanging):
     p = fb_hanging.workspace_center()
     np.testing.assert_allclose(p, (0.1, -0.15 - math.sqrt(0.3 ** 2 - 0.1 ** 2)), atol=1e-14)
     np.testing.assert_allclose(fb_hanging.home(), (-0.5 * math.pi, -0.5 * math.pi))
+
+
+def test_bad_joint_input_names_the_argument(fb):
+    """``fk`` and ``S`` name the argument they refuse (``q``), as a user calling the model by hand reads it."""
+    for call in (lambda: fb.fk((0.1, math.nan)), lambda: fb.fk((0.1,))):
+        with pytest.raises(ParameterError) as ei:
+            call()
+        assert str(ei.value).startswith("q ="), str(ei.value)
+
+
+def test_inverse_acceleration_keeps_the_turns_of_q_near(fb):
+    """``inverse_acceleration(p, v, a, q_near)`` returns the angles nearest to ``q_near`` (as ``ik`` does), with
+    the same rates and accelerations: a trajectory generator that counts turns gets continuous angles."""
+    p, v, a = (0.02, 0.2), (0.05, -0.02), (0.3, 0.1)
+    q0, qd0, qdd0 = fb.inverse_acceleration(p, v, a)
+    turns = 2 * math.pi * np.array([2.0, -1.0])
+    q1, qd1, qdd1 = fb.inverse_acceleration(p, v, a, q0 + turns + 0.2)
+    np.testing.assert_allclose(q1, q0 + turns, atol=1e-12)
+    np.testing.assert_allclose(qd1, qd0, rtol=1e-12)
+    np.testing.assert_allclose(qdd1, qdd0, rtol=1e-9, atol=1e-12)

@@ -152,3 +152,26 @@ def _link_kinetic_energy(rrr, x, v, eps=1e-7):
         T += 0.5 * md * np.sum((0.5 * (ed + xd)) ** 2) + 0.5 * (md * L ** 2 / 12) * w_dist ** 2
     return T
 
+
+
+def test_bad_input_names_the_argument(rrr):
+    """Every public entry names its argument in a refusal (``x``, ``q_active``, ``qd_active``), as a user
+    calling the model by hand reads it."""
+    q = rrr.home()
+    for call, name in ((lambda: rrr.ik_arms((0.0, math.nan)), "x"),
+                       (lambda: rrr.fk((0.0, 1.0)), "q_active"),
+                       (lambda: rrr.task_terms(q, (0.0, math.inf, 0.0)), "qd_active")):
+        with pytest.raises(ParameterError) as ei:
+            call()
+        assert str(ei.value).startswith(f"{name} ="), str(ei.value)
+
+
+def test_ik_arms_unwraps_each_angle_next_to_q_near(rrr):
+    """With ``q_near`` the active angles are the 2π-equivalents nearest to it (the encoders count turns);
+    without it they are wrapped into [−π, π)."""
+    x = (0.01, -0.02)
+    q0, _ = rrr.ik_arms(x)
+    assert np.all((q0 >= -math.pi) & (q0 < math.pi))
+    near = q0 + 2 * math.pi * np.array([1.0, -2.0, 3.0]) + 0.3
+    q1, _ = rrr.ik_arms(x, near)
+    np.testing.assert_allclose(q1, q0 + 2 * math.pi * np.array([1.0, -2.0, 3.0]), atol=1e-12)
