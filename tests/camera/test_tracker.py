@@ -288,3 +288,103 @@ def test_what_the_readme_says_of_bright_blobs_at_acquisition_and_after_an_occlus
     # the marker hidden for longer than coast_frames: the marker-sized square (10×10 px) takes over for good
     e = errors(TrackerParams(marker_radius_px=fg.R_PX), frames(10, hide=range(20, 30)))
     assert np.all(e[:20] < 0.3) and np.all(e[30:] > 20)
+
+
+# ----------------------------------------------------------------------------- issue 18: mutation-testing gaps
+def _rects(*rects, size=(64, 64), bg=20, level=200):
+    """A (H, W) = ``size`` frame of ``bg`` with the rectangles ``(x0, y0, w, h)`` at ``level``: in fixed mode
+    (threshold 100) every blob's area is its pixel count and its grey centroid its geometric centre."""
+    frame = np.full(size, bg, np.uint8)
+    for x0, y0, w, h in rects:
+        frame[y0:y0 + h, x0:x0 + w] = level
+    return frame
+
+
+def _fixed(**kw):
+    return Tracker(TrackerParams(threshold_mode="fixed", threshold=100, **kw))
+
+
+# (tracker settings, the 6×6 square learnt first (or None), the refused rectangle, the exact reason)
+SIZE_REASONS = [
+    # no reference area: only the fixed limit, no "expected"
+    (dict(max_area_px=50.0), None, (28, 28, 8, 8), "blob too large (64 px > max_area_px = 50)"),
+    (dict(min_area_px=20.0), None, (30, 30, 4, 4), "blob too small (16 px < min_area_px = 20)"),
+    # both limits broken: both named (learnt reference 36 px)
+    (dict(max_area_px=60.0, area_ratio=1.5), True, (28, 28, 8, 8),
+     "blob too large (64 px > max_area_px = 60 and > area_ratio × expected area = 1.5 × 36.0 = 54.0 px)"),
+    (dict(min_area_px=20.0, area_ratio=1.5), True, (30, 30, 4, 4),
+     "blob too small (16 px < min_area_px = 20 and < expected area / area_ratio = 36.0 / 1.5 = 24.0 px)"),
+    # on a limit is not beyond it: the area equal to max_area_px / min_area_px / the band is not named
+    (dict(max_area_px=64.0, area_ratio=1.5), True, (28, 28, 8, 8),
+     "blob too large (64 px > area_ratio × expected area = 1.5 × 36.0 = 54.0 px)"),
+    (dict(max_area_px=70.0), True, (28, 28, 8, 9), "blob too large (72 px > max_area_px = 70, expected ≈ 36 px)"),
+    (dict(min_area_px=16.0, area_ratio=1.5), True, (30, 30, 4, 4),
+     "blob too small (16 px < expected area / area_ratio = 36.0 / 1.5 = 24.0 px)"),
+    (dict(min_area_px=20.0), True, (31, 30, 3, 6), "blob too small (18 px < min_area_px = 20, expected ≈ 36 px)"),
+    # a given radius of 0.5 px: a reference area below 1 px² (π/4) still counts
+    (dict(marker_radius_px=0.5, area_ratio=100.0), None, (27, 27, 10, 10),
+     "blob too large (100 px > area_ratio × expected area = 100 × 0.8 = 78.5 px)"),
+    (dict(marker_radius_px=0.5, area_ratio=100.0, max_area_px=20.0), None, (30, 30, 5, 5),
+     "blob too large (25 px > max_area_px = 20, expected ≈ 1 px)"),
+]
+
+
+@pytest.mark.parametrize("backend", ["compiled", "opencv"])
+@pytest.mark.parametrize("kw, learn, rect, reason", SIZE_REASONS, ids=[f"case{i}" for i in range(len(SIZE_REASONS))])
+def test_the_size_refusal_names_exactly_the_limits_that_fired(kw, learn, rect, reason, backend):
+    """Issue 18: ``min_area_px``/``max_area_px`` and the band ``A_ref/area_ratio .. A_ref·area_ratio`` are
+    named when (and only when) the blob is beyond them; "expected ≈ A_ref" when the band did not fire.  Exact
+    areas from axis-aligned rectangles in fixed mode (a 6×6 square learnt first: A_ref = 36 px exactly)."""
+    tr = _fixed(backend=backend, **kw)
+    if learn:
+        assert tr.track(_rects((29, 29, 6, 6))).valid and tr.marker_area_px == 36.0
+    res = tr.track(_rects(rect))
+    assert not res.valid and res.reason == reason
+    assert res.area_px == rect[2] * rect[3]
+
+
+@pytest.mark.parametrize("backend", ["compiled", "opencv"])
+def test_the_other_reasons_name_the_right_numbers(backend):
+    """Issue 18: the reasons quote the blob's binary centroid, the prediction and its gate, the compactness
+    (against ``cv2.moments`` of the blob's mask) and the specks; asymmetric positions (u ≠ v) catch a swapped
+    coordinate."""
+    import cv2
+    # a blob cut by the left image border: its binary centroid (2.5, 44.5)
+    res = _fixed(backend=backend).track(_rects((0, 40, 6, 10)))
+    assert res.reason == "blob touches the image border (partly out of view, at (2.5, 44.5) px)"
+    # tracked at (22.5, 42.5), then only a blob far away
+    tr = _fixed(backend=backend)
+    assert np.allclose(tr.track(_rects((20, 40, 6, 6))).uv_px, (22.5, 42.5), rtol=0, atol=1e-12)
+    res = tr.track(_rects((44, 10, 6, 6)))
+    assert res.reason == "no blob near the predicted position (22.5, 42.5) px (gate 12 px; 1 blob(s) elsewhere)"
+    # a 3×20 bar: compactness 2π(μ20 + μ02)/A
+    frame = _rects((30, 20, 3, 20))
+    m = cv2.moments((frame > 100).astype(np.uint8), binaryImage=True)
+    c = 2 * np.pi * (m["mu20"] + m["mu02"]) / m["m00"] ** 2
+    res = _fixed(backend=backend).track(frame)
+    assert res.reason == f"blob not disc-shaped (60 px, compactness {c:.2f} > max_compactness = 1.4)"
+    # a weight floor above every pixel (even above 255): no weights at all
+    res = _fixed(backend=backend, weight_floor=300.0).track(_rects((30, 30, 6, 6)))
+    assert not res.valid and res.reason == "no marker pixels above the weight floor"
+    # no blob, one speck
+    frame = _rects()
+    frame[10, 50] = 255
+    assert _fixed(backend=backend).track(frame).reason == "no blob above the threshold (1 specks of <= 2 px ignored)"
+
+
+@pytest.mark.parametrize("backend", ["compiled", "opencv"])
+def test_a_single_grey_level_of_weight_is_enough(backend):
+    """The grey centroid needs a total weight > 0, not >= 1 level: a floor of 199 under a blob of 150s with
+    one pixel at 200 leaves a weight of exactly 1 on that pixel, which is then the centroid."""
+    frame = _rects((30, 30, 5, 5), level=150)
+    frame[32, 33] = 200
+    res = _fixed(backend=backend, weight_floor=199.0).track(frame)
+    assert res.valid and tuple(res.uv_px) == (33.0, 32.0)
+
+
+def test_to_measurement_carries_every_field():
+    frame = _frame([])
+    res = Tracker().track(frame)
+    m = res.to_measurement(0.5, frame)
+    assert (m.t_capture_s, m.valid, m.reason) == (0.5, False, res.reason) and res.reason.startswith("no blob")
+    assert m.uv_px is res.uv_px and m.frame is frame
