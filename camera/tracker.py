@@ -514,7 +514,8 @@ def _track_region_opencv(region, x0, y0, x1, y1, W, H, roi, T, bg, setup, crit, 
     reject_border, pad, speck, grey = (int(v) for v in setup)
     nan = math.nan
     _, binary = cv2.threshold(region, T, 255, cv2.THRESH_BINARY)
-    n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8, ltype=cv2.CV_16U)
+    # 32-bit labels: a noisy frame can have more than 65535 components (16-bit labels make OpenCV raise)
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8, ltype=cv2.CV_32S)
     h, w = region.shape
     nc = n - 1
     area = stats[:, cv2.CC_STAT_AREA].astype(np.int64)

@@ -84,6 +84,8 @@ def test_track_region_matches_the_opencv_backend(grey):
         got = _run(track_region, region, x0, y0, x1, y1, W, H, roi, **kw)
         assert got[0] == want[0] and got[3:6] == want[3:6] and got[7] == want[7], (got, want)
         np.testing.assert_allclose(got[8], want[8], rtol=0, atol=1e-9)   # runner-up, chosen, costs
+        if got[0] != "valid":                                           # never a position when invalid
+            assert math.isnan(got[1]) and math.isnan(got[2]) and math.isnan(want[1]) and math.isnan(want[2])
         if got[0] == "valid":
             assert abs(got[1] - want[1]) <= 1e-9 and abs(got[2] - want[2]) <= 1e-9, (got, want)
             assert got[6] == pytest.approx(want[6], abs=1e-9)            # the background estimate
@@ -105,22 +107,47 @@ def test_track_region_reports_the_background_it_estimated():
     assert track_region(frame, 0, 0, 20, 20, 20, 20, False, 128, 50.0, setup, crit, cand, info)[6] == 50.0
 
 
-def test_the_background_floor_moves_an_asymmetric_blob():
+@pytest.mark.parametrize("verdict", [track_region, _track_region_opencv])
+def test_the_background_floor_moves_an_asymmetric_blob(verdict):
     # issue 18: a symmetric disc hides a wrong floor (every floor gives its centre); an L-shaped blob of
-    # two grey levels does not: with floor f the weights are (I − f) and the centroid is their mean
+    # two grey levels does not: with floor f the weights are (I − f) and the centroid is their mean.  A given
+    # background (0 and 0.5 too: only a negative one means "estimate it") or a given floor (0 and 0.5 too:
+    # only a negative one means "automatic") is used as it is; both backends
     frame = np.full((20, 20), 30, np.uint8)
     frame[8:12, 8:12] = 200
     frame[8:12, 12:14] = 150
     setup, cand, info = np.array([1, 0, 2, 1], np.int64), np.empty(4, np.int64), np.empty(INFO_SIZE)
-    crit = np.array([4.0, 5000.0, -1.0, np.nan, np.nan, np.nan, -1.0, 3.0, 2.0, 0.3])
     yy, xx = np.mgrid[:20, :20]
-    for bg in (-1.0, 30.0, 70.0):
-        out = track_region(frame, 0, 0, 20, 20, 20, 20, False, 128, bg, setup, crit, cand, info)
-        f = round(0.5 * ((30.0 if bg < 0 else bg) + 128))
+    for bg, floor in [(-1.0, -1.0), (0.0, -1.0), (0.5, -1.0), (30.0, -1.0), (70.0, -1.0), (-1.0, 0.0),
+                      (-1.0, 0.5), (-1.0, 3.0)]:
+        crit = np.array([4.0, 5000.0, floor, np.nan, np.nan, np.nan, -1.0, 3.0, 2.0, 0.3])
+        out = verdict(frame, 0, 0, 20, 20, 20, 20, False, 128, bg, setup, crit, cand, info)
+        f = round(0.5 * ((30.0 if bg < 0 else bg) + 128)) if floor < 0 else round(floor)
         w = np.clip(frame.astype(float) - f, 0, None) * (frame > 128)
         want = ((w * xx).sum() / w.sum(), (w * yy).sum() / w.sum())
+        assert out[0] == VALID and out[1:3] == pytest.approx(want, abs=1e-12), (bg, floor)
+        assert out[6] == (30.0 if bg < 0 and floor < 0 else bg)
+
+
+@pytest.mark.parametrize("verdict", [track_region, _track_region_opencv])
+def test_the_padded_box_reaches_the_regions_first_column_and_row(verdict):
+    # a blob starting at column (row) 1 of the region: its box padded by 2 starts at 0, where a grey skirt
+    # below the threshold (100 > floor 79) adds weight; numpy reference over that box
+    for transpose in (False, True):
+        frame = np.full((20, 20), 30, np.uint8)
+        frame[8:12, 1:5] = 200
+        frame[8:12, 0] = 100
+        if transpose:
+            frame = np.ascontiguousarray(frame.T)
+        setup, cand, info = np.array([1, 2, 2, 1], np.int64), np.empty(4, np.int64), np.empty(INFO_SIZE)
+        crit = np.array([4.0, 5000.0, -1.0, np.nan, np.nan, np.nan, -1.0, 3.0, 2.0, 0.3])
+        out = verdict(frame, 3, 3, 23, 23, 64, 64, True, 128, -1.0, setup, crit, cand, info)
+        f = round(0.5 * (frame[frame <= 128].mean() + 128))
+        box = (slice(6, 14), slice(0, 7)) if not transpose else (slice(0, 7), slice(6, 14))
+        yy, xx = np.mgrid[:20, :20]
+        w = np.clip(frame[box].astype(float) - f, 0, None)
+        want = ((w * xx[box]).sum() / w.sum() + 3, (w * yy[box]).sum() / w.sum() + 3)
         assert out[0] == VALID and out[1:3] == pytest.approx(want, abs=1e-12)
-        assert out[6] == (30.0 if bg < 0 else bg)
 
 
 def test_plane_background_is_exact_on_a_plane_and_ignores_a_glint_on_a_side():
