@@ -384,3 +384,26 @@ def test_a_frame_with_more_than_65535_specks(backend):
     frame = np.maximum(frame, _frame_disc(260.3, 259.6, size=(H, W)))
     res = Tracker(TrackerParams(backend=backend)).track(frame)
     assert res.valid and np.hypot(*(res.uv_px - (260.3, 259.6))) < 0.05
+
+
+def test_the_local_mode_floor_is_local_offset():
+    """Local mode: the weights are max(I − B − local_offset, 0) on the background-subtracted image (B = 20
+    here, a flat frame): the skirt (90 − 20 = 70 > 56) is part of the blob and weighs 70 − 56 = 14; an
+    automatic floor ((background estimate ≈ 0 + 56)/2) would give it 42."""
+    frame = _skirted(20, 20)
+    res = Tracker().track(frame)
+    w = np.clip(frame[28:38, 60:71].astype(float) - 20 - 56, 0, None)
+    yy, xx = np.mgrid[28:38, 60:71]
+    assert res.valid and np.allclose(res.uv_px, ((w * xx).sum() / w.sum(), (w * yy).sum() / w.sum()),
+                                     rtol=0, atol=1e-9)
+
+
+def test_the_reference_area_follows_the_marker_by_a_moving_average():
+    """A_ref: the first valid area, then A_ref ← 0.9·A_ref + 0.1·A; a given radius r starts it at π r²
+    (even below 1 px²)."""
+    tr = _fixed()
+    assert tr.track(_square(32.5, 32.5)).valid and tr.marker_area_px == 36.0
+    assert tr.track(_rects((30, 30, 6, 7))).valid and tr.marker_area_px == pytest.approx(0.9 * 36 + 0.1 * 42)
+    tr = _fixed(marker_radius_px=0.5, area_ratio=100.0)
+    assert tr.marker_area_px == pytest.approx(np.pi / 4)
+    assert tr.track(_square(32.5, 32.5)).valid and tr.marker_area_px == pytest.approx(0.9 * np.pi / 4 + 3.6)
