@@ -647,3 +647,19 @@ def test_torques_as_plain_numbers_are_accepted():
         res = run_loop(_plant(), Raw(value), None, LoopOptions(duration_s=0.005), np.random.default_rng(0))
         assert res.error is None and res.saturated_ticks == 6
         np.testing.assert_array_equal(np.stack([res.log["tau1"], res.log["tau2"]], axis=1), [expected] * 6)
+
+
+def test_held_torque_is_float_with_integer_limits():
+    """A plant may give its limits as an integer array (``np.array([1, 1])`` N): the held torque the
+    simulator reports (``tau_Nm``, ``pause()``, what the env reads) is still float64, ±1.0 when both
+    axes saturate."""
+    class IntLimits(PointMassPlant):
+        def __init__(self):
+            super().__init__(PointMassParams(physics_dt_s=H))
+            self.tau_max_Nm = np.array([1, 1])
+
+    sim = Simulator(IntLimits(), ScriptedController(lambda t: [2.0, -3.0]), None, LoopOptions(duration_s=0.005))
+    sim.reset(np.random.default_rng(0))
+    sim.step()
+    assert sim.tau_Nm.dtype == np.float64 and sim.pause()[6].dtype == np.float64
+    np.testing.assert_array_equal(sim.tau_Nm, [1.0, -1.0])
