@@ -171,3 +171,19 @@ def test_periods_that_are_no_simple_ratio_of_each_other_are_refused(frame):
     """A ratio with denominator 1001, an irrational one, and one off a simple ratio by 1e-7: refused."""
     with pytest.raises(ParameterError, match=r"must be rational multiples of each other \(denominators <= 1000\)"):
         timing_schedule(1e-3, frame)
+
+
+def test_decay_time_is_minus_the_period_over_ln_rho():
+    """τ = −T_H / ln ρ (the envelope ρ^(t/T_H) = e^(−t/τ)), 0 for ρ = 0 (dead-beat), ∞ for ρ ≥ 1."""
+    from vservo.certificate_sampled import decay_time_s
+
+    for rho, T in ((0.5, 0.01), (0.9, 0.004), (1e-6, 0.002)):
+        tau = decay_time_s(rho, T)
+        assert tau == pytest.approx(-T / math.log(rho), rel=1e-15)
+        assert rho ** (3 * T / T) == pytest.approx(math.exp(-3 * T / tau), rel=1e-12)
+    assert decay_time_s(0.0, 0.01) == 0.0 and decay_time_s(1.0, 0.01) == math.inf
+
+
+def test_timing_schedule_defaults_to_one_blur_sample():
+    s = timing_schedule(1e-3, 4e-3)
+    assert s.blur_samples == 1 and s.exposure_s == 0.0 and s.latency_s == 0.0 and s.sample_ticks(8) == [8]

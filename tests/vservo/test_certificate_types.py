@@ -178,3 +178,31 @@ def test_certify_controller_passes_the_controllers_settings_on():
     assert (s.latency_s, s.exposure_s, s.blur_samples, s.physics_dt_s) == (0.0, 0.0, 1, 1e-3)
     assert d.context.required_error_px is None
     assert certify_controller(ctrl, POINT, CAM, latency_s=8e-3).analysis.search_ran
+
+
+def test_each_conditions_value_kind_and_units_are_its_definition(failed):
+    """The value each condition reports is the quantity its relation compares (not only the verdict): the
+    algebraic ones are min(a, k1, k2), k1², a²k2 against their thresholds; the Lyapunov conditions are of kind
+    "lyapunov", the region of attraction is gating only with a required error ("info" without), in px."""
+    g = PAPER
+    c = {x.name: x for x in failed.conditions}
+    assert c["positivity"].value == min(g.a, g.k1, g.k2) and c["positivity"].threshold == 0.0
+    assert c["integral_gain_bound"].value == g.k1 * g.k1
+    assert c["integral_gain_bound"].threshold == g.a * g.k2 * g.k3
+    assert c["velocity_gain_bound"].value == g.a * g.a * g.k2 and c["velocity_gain_bound"].threshold == g.k1
+    assert c["V_positive_definite"].kind == c["Vdot_negative_definite"].kind == "lyapunov"
+    roa = c["region_of_attraction"]
+    assert roa.kind == "lyapunov" and roa.gating and roa.units == "px" and roa.threshold == 2.5
+    assert "handedness F equals" in c["handedness"].description
+    free = certify(PAPER, GravityMass(M0), POINT, CAM, EST, frame_period_s=4e-3, search_a=False)
+    r = free.condition("region_of_attraction")
+    assert r.kind == "info" and not r.gating and r.passed and r.threshold == 0.0
+    d = c["sampled_data_stable"].details                      # the worst point, in metres and in pixels
+    assert d.worst_point_m == tuple(POINT[0]) and all(type(v) is float for v in d.worst_point_m)
+    np.testing.assert_allclose(d.worst_point_px, CAM.to_image(POINT[0]), rtol=0, atol=1e-12)
+
+
+def test_certify_without_a_schedule_or_frame_period_names_what_to_give():
+    with pytest.raises(Exception) as ei:
+        certify(PAPER, ConstMass(M0), POINT, CAM, EST)
+    assert str(ei.value).startswith("frame_period_s = None is not allowed without a schedule")
