@@ -32,13 +32,12 @@ import numpy as np
 
 from camera.record import read_sidecar, sidecar_path
 from vsbase.errors import FrameSourceError
-from vsbase.params import check_positive
+from vsbase.params import MAX_FRAME_RATE_HZ, check_positive
 
 __all__ = ["FrameSource", "VideoFileSource", "ImageFolderSource", "DeviceSource", "open_source",
            "natural_key"]
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp")
-_MAX_FPS = 1e5
 _EXACT_COUNT = (".avi", ".mp4", ".mov", ".m4v")     # containers whose frame count is exact
 
 # FFmpeg's own messages while decoding (``[mjpeg @ 0x…] huffman table decode error`` on a damaged frame,
@@ -173,7 +172,7 @@ class VideoFileSource(FrameSource):
             self.fps = float(f"{1.0 / np.median(np.diff(self.truth['t_s'])):.9g}")
         else:
             f = self._cap.get(cv2.CAP_PROP_FPS)
-            if not (math.isfinite(f) and 0.0 < f <= _MAX_FPS):
+            if not (math.isfinite(f) and 0.0 < f <= MAX_FRAME_RATE_HZ):
                 raise FrameSourceError(f"{p}: the video has no usable frame rate (it reports {f!r}); "
                                        "give fps (--fps)")
             self.fps = float(f)

@@ -25,7 +25,7 @@ from camera import Tracker, TrackerParams, open_source, read_features_csv, track
 from camera.calibrate import PlanarFit, fit_planar_camera, fit_problems
 from camera.replay import dominant_reason_warning, reason_counts
 from vsbase.errors import ParameterError
-from vsbase.params import check_finite, check_positive, check_range, from_mapping, parse_assignment
+from vsbase.params import check_finite, check_frame_rate, check_positive, from_mapping, parse_assignment
 from vservo.session import check_output_file, same_file, write_text_atomic
 
 __all__ = ["joint_log_positions", "calibrate", "calibration_toml"]
@@ -119,7 +119,7 @@ def calibrate(recording: str | Path, joint_log: str | Path, *, robot: str | None
     check_finite("--time-offset-s", time_offset_s)
     check_positive("--threshold-px", threshold_px)
     if fps is not None:
-        check_range("--fps", fps, 0.0, 1e5, lo_open=True)   # as replay's --fps
+        check_frame_rate("--fps", fps)
     t_log, X_log = joint_log_positions(joint_log, robot)   # a bad joint log is refused before the tracking
     feats = _features(recording, list(tracker_sets or []), fps)
     if isinstance(feats, tuple):

@@ -91,6 +91,7 @@ from vsbase.errors import ParameterError
 from vsbase.params import (
     check_choice,
     check_finite,
+    check_frame_rate,
     check_int,
     check_multiple,
     check_nonnegative,
@@ -263,7 +264,7 @@ class CameraConfig:
     tracker_backend: str = "compiled"
 
     def __post_init__(self) -> None:
-        check_range("camera.fps", self.fps, 0.0, 1e5, lo_open=True)
+        check_frame_rate("camera.fps", self.fps)
         check_int("camera.latency_frames", self.latency_frames, 0, 100)
         check_nonnegative("camera.exposure_s", self.exposure_s)
         if not exposure_fits(self.exposure_s, self.fps):

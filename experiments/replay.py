@@ -33,13 +33,13 @@ from camera.replay import undistort_table
 from experiments.config import SquareReferenceConfig
 from vsbase.errors import ParameterError, VServoError
 from vsbase.measurement import Measurement
-from vsbase.params import check_choice, check_int, check_nonnegative, check_positive, check_range
+from vsbase.params import check_choice, check_frame_rate, check_int, check_nonnegative, check_positive, check_range
 from vsbase.planar import PlanarCamera
 from vservo import interrupt, registry
 from vservo.experiment import Experiment
 from vservo.ibvs import IBVSPID, IBVSPIDGains, IBVSPIDOptions
 from vservo.runlog import RunLog
-from vservo.session import check_previous_run, clear_previous_run, prepare_out_dir, write_json
+from vservo.session import check_previous_run, clear_previous_run, prepare_out_dir, same_file, write_json
 
 
 @dataclass(frozen=True)
@@ -126,7 +126,7 @@ class ReplayConfig:
 
     def __post_init__(self) -> None:
         if self.fps is not None:
-            check_range("fps", self.fps, 0.0, 1e5, lo_open=True)
+            check_frame_rate("fps", self.fps)
         if self.max_frames is not None:
             check_int("max_frames", self.max_frames, 1, None)
 
@@ -155,7 +155,7 @@ class ReplayExperiment(Experiment):
         source = Path(cfg.source)
         if out.exists():  # before the (possibly long) tracking
             prepare_out_dir(out)
-            if source.is_dir() and source.samefile(out):
+            if source.is_dir() and same_file(source, out):
                 raise ParameterError(f"--out {str(out)!r} is not allowed: it is the image folder being replayed "
                                      "(its figures would become frames); give another directory")
             check_previous_run(out, force)

@@ -28,6 +28,7 @@ from vsbase.errors import ParameterError
 
 __all__ = [
     "check_finite", "check_positive", "check_nonnegative", "check_range", "check_int", "check_choice",
+    "MAX_FRAME_RATE_HZ", "check_frame_rate",
     "exposure_fits", "check_multiple", "from_mapping", "to_mapping", "valid_keys", "parse_assignment", "override",
     "load_toml", "dump_toml"
 ]
@@ -89,6 +90,15 @@ def check_range(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = 
         interval = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
         raise ParameterError(f"{name} = {value!r} is not allowed: expected a number in {interval}", key=name)
     return v
+
+
+#: the largest frame rate accepted anywhere [1/s]: a camera's, a replay's ``--fps``, a video container's
+MAX_FRAME_RATE_HZ = 1e5
+
+
+def check_frame_rate(name: str, value: Any) -> float:
+    """A frame rate [1/s]: finite, in ``(0, MAX_FRAME_RATE_HZ]``."""
+    return check_range(name, value, 0.0, MAX_FRAME_RATE_HZ, lo_open=True)
 
 
 def check_int(name: str, value: Any, lo: int | None = None, hi: int | None = None) -> int:

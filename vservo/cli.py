@@ -24,7 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vsbase.errors import ConfigurationRefused, ParameterError, VServoError, exit_code_for
-from vsbase.params import check_range
+from vsbase.params import check_frame_rate
 from vservo import console, interrupt
 from vservo import experiment as registry
 from vservo.session import (
@@ -240,7 +240,7 @@ def _cmd_replay(args) -> int:
     if args.max_frames is not None and args.max_frames < 1:
         raise ParameterError(f"--max-frames = {args.max_frames} is not allowed: expected an integer >= 1")
     if args.fps is not None:
-        check_range("--fps", args.fps, 0.0, 1e5, lo_open=True)
+        check_frame_rate("--fps", args.fps)
     sets = list(args.sets) + [f"source={args.source}"] + ([f"fps={args.fps!r}"] if args.fps is not None else [])
     sets += [f"max_frames={args.max_frames}"] if args.max_frames is not None else []
     cfg = exp.resolve_config(args.config, sets)
