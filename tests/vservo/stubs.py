@@ -34,6 +34,28 @@ class GroundTruthSensor:
         return Measurement(t_capture_s=t_s, uv_px=uv, valid=True)
 
 
+class HeldController:
+    """Returns ``self.tau`` exactly as it was set (no conversion), set from outside between steps."""
+
+    log_columns: tuple[str, ...] = ()
+    control_dt_s = 1e-3
+
+    def __init__(self, tau=None):
+        self.tau = np.zeros(2) if tau is None else tau
+
+    def reset(self):
+        pass
+
+    def measure(self, t_s, m):
+        pass
+
+    def step(self, t_s, q, qd):
+        return self.tau
+
+    def log_values(self):
+        return ()
+
+
 class ScriptedController:
     """Returns ``force(t)`` and records every call; ``fail_at_s`` raises ``error`` there."""
 

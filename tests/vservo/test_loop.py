@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from robots.point_mass import PointMassParams, PointMassPlant
-from tests.vservo.stubs import GroundTruthSensor, ImagePD, ScriptedController
+from tests.vservo.stubs import GroundTruthSensor, HeldController, ImagePD, ScriptedController
 from vsbase.errors import LeftSafeRegion, ParameterError, RunInterrupted, SimulationDiverged, TrackingLost
 from vsbase.measurement import Measurement
 from vservo.loop import LoopOptions, Simulator, run_loop
@@ -240,25 +240,7 @@ def test_step_frame_pauses_where_a_new_frame_is_first_used():
 
 
 def test_an_outside_torque_is_held_and_saturated_as_the_runner_does():
-    class Outside:
-        """The torque is set between steps: the controller as one pluggable piece."""
-        log_columns = ()
-        control_dt_s = 1e-3
-        tau = np.zeros(2)
-
-        def reset(self):
-            pass
-
-        def measure(self, t, m):
-            pass
-
-        def step(self, t, q, qd):
-            return self.tau
-
-        def log_values(self):
-            return ()
-
-    ctrl = Outside()
+    ctrl = HeldController()   # the torque is set between steps: the controller as one pluggable piece
     sim = Simulator(_plant(force_max_N=1.0), ctrl, None, LoopOptions(duration_s=0.1))
     sim.reset(np.random.default_rng(0))
     for k in range(100):
@@ -624,27 +606,8 @@ def test_encoder_velocity_modes(mode):
 def test_torques_as_plain_numbers_are_accepted():
     """A controller may return a list or a Python float (converted to float64): a list per joint, a float
     for all joints, clipped at ±1 N, the same held force on the plant."""
-    class Raw:
-        log_columns = ()
-        control_dt_s = 1e-3
-
-        def __init__(self, value):
-            self.value = value
-
-        def reset(self):
-            pass
-
-        def measure(self, t, m):
-            pass
-
-        def step(self, t, q, qd):
-            return self.value
-
-        def log_values(self):
-            return ()
-
     for value, expected in (([0.5, 3], [0.5, 1.0]), (-2, [-1.0, -1.0])):
-        res = run_loop(_plant(), Raw(value), None, LoopOptions(duration_s=0.005), np.random.default_rng(0))
+        res = run_loop(_plant(), HeldController(value), None, LoopOptions(duration_s=0.005), np.random.default_rng(0))
         assert res.error is None and res.saturated_ticks == 6
         np.testing.assert_array_equal(np.stack([res.log["tau1"], res.log["tau2"]], axis=1), [expected] * 6)
 
